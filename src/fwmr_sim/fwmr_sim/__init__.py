@@ -1,0 +1,1 @@
+"""PyBullet simulation of a four-wheel skid-steer robot with an RGB camera on line tracks."""

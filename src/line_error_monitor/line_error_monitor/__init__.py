@@ -1,0 +1,1 @@
+"""Line-tracking error statistics, diagnostics, reports, plots and MCAP recordings."""

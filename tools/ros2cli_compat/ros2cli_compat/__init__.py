@@ -1,0 +1,1 @@
+"""A ros2cli-compatible ``ros2`` command (placeholder until implemented)."""
