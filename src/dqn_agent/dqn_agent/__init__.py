@@ -1,3 +1,4 @@
 """The paper's CNN deep Q-network for camera line following.
 
-Trained online through the ROS 2 graph."""
+Trained online through the ROS 2 graph.
+"""
