@@ -1,4 +1,5 @@
-"""The paper's CNN deep Q-network for camera line following.
+"""
+The paper's CNN deep Q-network for camera line following.
 
 Trained online through the ROS 2 graph.
 """
