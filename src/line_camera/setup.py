@@ -23,5 +23,9 @@ setup(
     entry_points={
         'console_scripts': [
         ],
+        # Every pytest run in the workspace gets its own ROS domain (see line_camera.testing).
+        'pytest11': [
+            'line_camera_ros_testing = line_camera.testing',
+        ],
     },
 )

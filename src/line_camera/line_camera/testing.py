@@ -1,0 +1,220 @@
+"""
+Test support shared by every package of the workspace.
+
+Loaded automatically by pytest (entry point ``pytest11``) wherever ``line_camera`` is installed:
+
+* each pytest process takes a ROS domain of its own (a free ``ROS_DOMAIN_ID``, held with a file
+  lock for the life of the process) and discovers only on localhost, so parallel test runs, a
+  user's live training and CI never cross-talk;
+* :class:`NodeProcess` starts an installed executable (looked up in the ament index the way
+  ``ros2 run`` does) as a separate process, with its output captured to a file;
+* :func:`clean_stale_shm` removes the Fast DDS shared-memory files that a killed process left in
+  ``/dev/shm`` (the same rule as ``fastdds shm clean``: a segment whose lock nobody holds).
+"""
+
+import fcntl
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Callable, Optional, Sequence
+
+LOCK_DIR = Path(tempfile.gettempdir()) / 'line_follow_dqn_ros_domains'
+DOMAIN_IDS = range(1, 101)
+SHM_DIR = Path('/dev/shm')
+# A segment younger than this may belong to a process that has not locked it yet.
+SHM_MIN_AGE_S = 2.0
+
+_domain_lock_fd: Optional[int] = None
+
+
+def allocate_domain_id() -> int:
+    """Take a ROS domain id no other process of this machine holds, for this process's life."""
+    global _domain_lock_fd
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    candidates = list(DOMAIN_IDS)
+    random.Random(os.getpid()).shuffle(candidates)
+    for domain_id in candidates:
+        fd = os.open(LOCK_DIR / f'{domain_id}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        if _domain_lock_fd is not None:
+            os.close(_domain_lock_fd)
+        _domain_lock_fd = fd
+        return domain_id
+    raise RuntimeError(f'every ROS domain id in {DOMAIN_IDS} is taken (locks in {LOCK_DIR})')
+
+
+def isolate_ros_graph() -> int:
+    """Put this process (and the children it starts) in a private, localhost-only ROS graph."""
+    domain_id = allocate_domain_id()
+    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    os.environ.pop('ROS_STATIC_PEERS', None)
+    return domain_id
+
+
+def pytest_configure(config) -> None:
+    """Isolate the ROS graph of this pytest process before any test imports rclpy."""
+    isolate_ros_graph()
+
+
+def pytest_report_header(config) -> str:
+    """Show the domain in the pytest header, to find a run's traffic when debugging."""
+    return f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} (localhost only)"
+
+
+def find_executable(package: str, executable: str) -> Path:
+    """Return the path of an installed executable as ``ros2 run`` finds it."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'no executable {executable!r} in package {package!r}: {path}')
+    return path
+
+
+def clean_stale_shm(shm_dir: Path = SHM_DIR) -> list:
+    """Remove Fast DDS shared-memory files whose owner is gone; return the removed names."""
+    removed = []
+    now = time.time()
+    for lock_file in shm_dir.glob('fastrtps_*_el'):
+        base = lock_file.name[:-len('_el')]
+        try:
+            if now - lock_file.stat().st_mtime < SHM_MIN_AGE_S:
+                continue
+            fd = os.open(lock_file, os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        try:
+            for name in (base, f'sem.{base}_mutex', lock_file.name):
+                try:
+                    (shm_dir / name).unlink()
+                    removed.append(name)
+                except FileNotFoundError:
+                    pass
+        finally:
+            os.close(fd)
+    return removed
+
+
+class NodeProcess:
+    """An installed ROS executable running as a separate process, output captured to a file."""
+
+    def __init__(self, package: str, executable: str, arguments: Sequence[str] = (),
+                 parameters: Optional[dict] = None, log_dir: Optional[Path] = None,
+                 env: Optional[dict] = None):
+        self.name = f'{package}/{executable}'
+        command = [str(find_executable(package, executable)), *arguments]
+        if parameters:
+            command.append('--ros-args')
+            for key, value in parameters.items():
+                command += ['-p', f'{key}:={_parameter_text(value)}']
+        log_dir = Path(log_dir or tempfile.mkdtemp(prefix='node_logs_'))
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_path = log_dir / f'{package}_{executable}.log'
+        self._log = open(self.log_path, 'wb')
+        self.command = command
+        self.process = subprocess.Popen(
+            command, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            env={**os.environ, 'PYTHONUNBUFFERED': '1', **(env or {})}, start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        """Process id of the node."""
+        return self.process.pid
+
+    def is_running(self) -> bool:
+        """Tell whether the process is still alive."""
+        return self.process.poll() is None
+
+    def output(self) -> str:
+        """Everything the process printed so far."""
+        self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the process to end and return its exit code."""
+        return self.process.wait(timeout=timeout)
+
+    def interrupt(self) -> None:
+        """Send SIGINT, as a user's Ctrl-C would."""
+        if self.is_running():
+            self.process.send_signal(signal.SIGINT)
+
+    def kill(self) -> None:
+        """Kill the process with SIGKILL and clean the shared memory it leaves behind."""
+        if self.is_running():
+            self.process.kill()
+            self.process.wait()
+        clean_stale_shm()
+
+    def stop(self, timeout: float = 10.0) -> Optional[int]:
+        """Stop with SIGINT, escalating to SIGKILL after ``timeout``; return the exit code."""
+        self.interrupt()
+        try:
+            code = self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            code = None
+        self._log.close()
+        return code
+
+    def __enter__(self) -> 'NodeProcess':
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.stop()
+
+
+def wait_for(condition: Callable[[], bool], timeout: float, period: float = 0.05,
+             what: str = 'condition') -> None:
+    """Poll ``condition`` until it holds; raise ``TimeoutError`` naming ``what`` otherwise."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(period)
+    raise TimeoutError(f'{what} not met within {timeout:.1f} s')
+
+
+def spin_until(node, condition: Callable[[], bool], timeout: float,
+               what: str = 'condition') -> None:
+    """Spin an rclpy node until ``condition`` holds; raise ``TimeoutError`` otherwise."""
+    import rclpy
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        rclpy.spin_once(node, timeout_sec=0.05)
+    if not condition():
+        raise TimeoutError(f'{what} not met within {timeout:.1f} s')
+
+
+def _parameter_text(value) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_parameter_text(item) for item in value) + ']'
+    if isinstance(value, str):
+        return value if value else "''"
+    return repr(value)
+
+
+if __name__ == '__main__':
+    removed = clean_stale_shm()
+    print(f'removed {len(removed)} stale Fast DDS shared-memory files', file=sys.stderr)
