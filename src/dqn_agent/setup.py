@@ -22,6 +22,10 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'drive = dqn_agent.drive_node:main',
+        ],
+        'line_error_monitor.controllers': [
+            'dqn = dqn_agent.policy:make_controller',
         ],
     },
 )

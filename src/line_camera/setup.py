@@ -22,6 +22,13 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'line_camera = line_camera.line_camera_node:main',
+            'vns_follower = line_camera.vns_follower_node:main',
+        ],
+        # Controllers of the evaluation harness (docs/ARCHITECTURE.md, line_error_monitor).
+        'line_error_monitor.controllers': [
+            'vns = line_camera.vns:vns',
+            'vns_continuous = line_camera.vns:vns_continuous',
         ],
         # Every pytest run in the workspace gets its own ROS domain (see line_camera.testing).
         'pytest11': [

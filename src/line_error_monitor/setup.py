@@ -22,6 +22,8 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'monitor = line_error_monitor.monitor_node:main',
+            'report = line_error_monitor.report:main',
         ],
     },
 )

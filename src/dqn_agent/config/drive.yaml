@@ -1,0 +1,7 @@
+# Defaults of `ros2 run dqn_agent drive` (node dqn_drive); descriptions: dqn_agent/drive_node.py.
+dqn_drive:
+  ros__parameters:
+    checkpoint: ''
+    device: cpu
+    torch_threads: 1
+    episode_gap_s: 1.0

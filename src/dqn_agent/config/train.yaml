@@ -1,0 +1,42 @@
+# Defaults of `ros2 run dqn_agent train` (the 'default' preset of dqn_agent.config.DqnConfig;
+# each parameter's description: dqn_agent/config.py). A test keeps this file equal to the
+# dataclass defaults. The paper's setup is the preset dqn_agent.config.PRESETS['paper'].
+dqn_agent:
+  ros__parameters:
+    seed: 0
+    total_steps: 120000
+    gamma: 0.99
+    learning_rate: 0.0001
+    adam_eps: 0.00015
+    batch_size: 32
+    replay_capacity: 100000
+    learning_starts: 2000
+    train_frequency: 4
+    target_update_interval: 250
+    epsilon_start: 1.0
+    epsilon_end: 0.05
+    epsilon_decay_steps: 20000
+    double_dqn: true
+    loss: huber
+    max_grad_norm: 10.0
+    n_step: 3
+    frame_stack: 1
+    action_set: paper
+    reward: precision
+    max_episode_steps: 1500
+    random_start: true
+    mirror_augmentation: true
+    train_tracks:
+    - default
+    - reversed:default
+    - seed:1
+    - reversed:seed:1
+    - seed:2
+    - reversed:seed:2
+    - seed:3
+    - reversed:seed:3
+    checkpoint_interval: 10000
+    save_replay: false
+    torch_threads: 1
+    learner: thread
+    bf16_autocast: false

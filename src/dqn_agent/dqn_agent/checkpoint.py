@@ -1,0 +1,111 @@
+"""
+Checkpoints: atomic saves, and loads that only ever use ``torch.load(weights_only=True)``.
+
+A checkpoint is a dict of plain values and tensors (no pickled classes, no numpy arrays):
+
+* ``format`` / ``format_version``: identify the file; a different version is refused.
+* ``config``: the DqnConfig as ROS parameters; ``actions``: ``[name, linear_x, angular_z]``
+  of each network output; ``network``: ``in_channels``, ``n_actions``, input ``size``.
+* ``agent``: ``DqnAgent.get_state()`` (weights, target, optimizer, counters, RNGs, and the
+  replay memory when it was saved with it); ``session``: the trainer's own counters.
+"""
+
+import os
+from pathlib import Path
+import tempfile
+from typing import Any, Sequence
+
+import torch
+
+from .network import QNetwork
+
+FORMAT = 'dqn_agent.checkpoint'
+FORMAT_VERSION = 1
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, unreadable, of another format, or does not fit."""
+
+
+def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
+    """
+    Write ``payload`` to ``path`` atomically.
+
+    The data goes to a temporary file in the same directory, is flushed and fsynced, then
+    renamed over ``path``: a crash leaves either the old file or the new one, never half of
+    one.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle = tempfile.NamedTemporaryFile(dir=path.parent, prefix=f'.{path.name}.',
+                                         suffix='.tmp', delete=False)
+    try:
+        with handle:
+            torch.save({'format': FORMAT, 'format_version': FORMAT_VERSION, **payload}, handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(handle.name, path)
+    except BaseException:
+        Path(handle.name).unlink(missing_ok=True)
+        raise
+    directory = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(directory)
+    finally:
+        os.close(directory)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Read and check a checkpoint; raise CheckpointError with the reason if it is unusable."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f'checkpoint {path} does not exist')
+    try:
+        payload = torch.load(path, map_location='cpu', weights_only=True)
+    except Exception as error:  # noqa: B902 - torch raises many types for a bad file
+        raise CheckpointError(f'checkpoint {path} cannot be read (truncated, corrupt or not a '
+                              f'checkpoint): {type(error).__name__}: {error}') from None
+    if not isinstance(payload, dict) or payload.get('format') != FORMAT:
+        raise CheckpointError(f'{path} is not a dqn_agent checkpoint')
+    if payload.get('format_version') != FORMAT_VERSION:
+        raise CheckpointError(f'checkpoint {path} has format version '
+                              f'{payload.get("format_version")}, this dqn_agent reads version '
+                              f'{FORMAT_VERSION}')
+    for key in ('config', 'actions', 'network', 'agent'):
+        if key not in payload:
+            raise CheckpointError(f'checkpoint {path} lacks its {key!r} entry')
+    _check_weights(path, payload)
+    return payload
+
+
+def _check_weights(path: Path, payload: dict[str, Any]) -> None:
+    """Refuse weights that do not fit the network the checkpoint says it holds."""
+    network = payload['network']
+    try:
+        expected = QNetwork(int(network['in_channels']), int(network['n_actions']),
+                            int(network['size'])).state_dict()
+        weights = payload['agent']['online']
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise CheckpointError(f'checkpoint {path} has no usable network description: '
+                              f'{error}') from None
+    shapes = {name: tuple(tensor.shape) for name, tensor in weights.items()}
+    wanted = {name: tuple(tensor.shape) for name, tensor in expected.items()}
+    if shapes != wanted:
+        raise CheckpointError(f'checkpoint {path} holds weights of another network '
+                              f'({len(shapes)} tensors) than the one it describes')
+    if len(payload['actions']) != int(network['n_actions']):
+        raise CheckpointError(f'checkpoint {path} names {len(payload["actions"])} actions for '
+                              f'a network with {network["n_actions"]} outputs')
+
+
+def check_compatible(payload: dict[str, Any], path: str | os.PathLike,
+                     action_names: Sequence[str], frame_stack: int) -> None:
+    """Raise CheckpointError unless the checkpoint has these actions and this frame stack."""
+    saved_names = [action[0] for action in payload['actions']]
+    if saved_names != list(action_names):
+        raise CheckpointError(f'checkpoint {path} was trained with actions {saved_names}, not '
+                              f'{list(action_names)}')
+    if int(payload['network']['in_channels']) != frame_stack:
+        raise CheckpointError(f'checkpoint {path} was trained with frame_stack '
+                              f'{payload["network"]["in_channels"]}, not {frame_stack}')

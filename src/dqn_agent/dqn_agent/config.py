@@ -1,0 +1,224 @@
+"""
+Every DQN hyperparameter in one typed dataclass, mapped 1:1 onto ROS parameters.
+
+Two presets:
+
+* ``paper`` reproduces the paper: Table 2 reward, plain DQN with the squared loss of its
+  eq. (6), one-step targets, single frames, the three paper actions, the default track only,
+  always starting at the track's start pose.
+* ``default`` is the setup measured on this task (see each field's doc): the ``precision``
+  reward (Table 2's structure without its two flaws: turns pay only toward the line, and
+  accuracy below 80 px pays), Double DQN, Huber loss with gradient clipping, 3-step returns,
+  random start poses, both driving directions (reversed tracks and mirrored frames) and
+  several tracks.
+
+Why ``precision`` is the default reward (``benchmarks/learning_benchmark.py
+--reward-alignment``): an agent maximises its reward per step, so we scored the image-moment
+baseline driving with dead bands of 0-120 px on the rectangle error, one lap of each
+evaluation track, under each reward. Table 2 and ``corrected`` pay most for a 60 px dead band
+(RMSE 54 px; 20 px tracks at 24 px but earns less), so they cannot lead to the 50 px target;
+``precision`` pays most for 30 px (RMSE 30 px, every lap completed) and makes dithering in
+place (dead band 0) its worst policy. The issue's prototype showed the ``corrected`` fix is
+what stops the agent from dithering; ``precision`` keeps that fix.
+
+Epsilon convention: the paper's eq. (2) takes the greedy action when ``random < eps``; we use
+the standard convention (explore with probability ``eps``), so ``epsilon_start=1`` means fully
+random at the start, as the paper's text describes.
+
+The paper gives no values for gamma, learning rate, replay size, schedules or the target
+period (its Table 3 is not legible). Where a field's doc says "measured", the value was picked
+by training runs on this task; the others follow common DQN practice (CleanRL / SB3) scaled to
+a task that is learned in about 10^5 steps.
+"""
+
+from dataclasses import asdict, dataclass, field, fields, replace
+import math
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A hyperparameter has a wrong type or a value out of its range."""
+
+
+def _param(default: Any, doc: str, low: float | None = None, high: float | None = None,
+           choices: tuple[str, ...] | None = None) -> Any:
+    """Declare a field with its one-line doc, numeric range or allowed choices."""
+    metadata = {'doc': doc, 'range': None if low is None else (low, high), 'choices': choices}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=metadata)
+    return field(default=default, metadata=metadata)
+
+
+LOSSES = ('mse_half', 'huber')
+ACTION_SET_NAMES = ('paper', 'wide')
+REWARD_NAMES = ('paper', 'corrected', 'precision')
+LEARNERS = ('sync', 'thread')
+
+
+@dataclass
+class DqnConfig:
+    """
+    All hyperparameters of a DQN training run (defaults = the ``default`` preset).
+
+    Field metadata holds each one-line description and range; ``describe(name)`` returns
+    them for ROS parameter descriptors.
+    """
+
+    seed: int = _param(0, 'Seed of network init, exploration, replay sampling and episode '
+                          'plans: same seed and settings give the same run', 0, 2**31 - 1)
+    total_steps: int = _param(120_000, 'Environment steps to train for (measured: about 20 '
+                                       'minutes at ~100 steps/s on 2 cores)', 1, 10**9)
+    gamma: float = _param(0.99, 'Discount factor of future rewards', 0.0, 1.0)
+    learning_rate: float = _param(1e-4, 'Adam learning rate', 1e-7, 1.0)
+    adam_eps: float = _param(1.5e-4, 'Adam epsilon (Dopamine / Rainbow value, steadier than '
+                                     '1e-8 with bootstrapped targets)', 1e-10, 1.0)
+    batch_size: int = _param(32, "Transitions per update (the paper's batch_size)", 1, 4096)
+    replay_capacity: int = _param(100_000, 'Replay ring size in frames (84x84 uint8: '
+                                           '7 kB each, 100k = 0.7 GB)', 100, 10**7)
+    learning_starts: int = _param(2_000, 'Environment steps of experience before the first '
+                                         'update', 0, 10**8)
+    train_frequency: int = _param(4, 'Environment steps per update (one batch per 4 steps)',
+                                  1, 1000)
+    target_update_interval: int = _param(250, 'Updates between copies of the online network '
+                                              'into the target network (250 updates = 1000 '
+                                              'steps)', 1, 10**7)
+    epsilon_start: float = _param(1.0, 'Exploration probability at step 0', 0.0, 1.0)
+    epsilon_end: float = _param(0.05, 'Exploration probability after the decay', 0.0, 1.0)
+    epsilon_decay_steps: int = _param(20_000, 'Steps of linear decay from epsilon_start to '
+                                              'epsilon_end', 1, 10**9)
+    double_dqn: bool = _param(True, 'Double DQN targets: the online network picks the next '
+                                    'action, the target network values it')
+    loss: str = _param('huber', "TD loss: mse_half = the paper's eq. (6) 1/2 (target - Q)^2, "
+                                'huber = smooth L1', choices=LOSSES)
+    max_grad_norm: float = _param(10.0, 'Clip the gradient to this global L2 norm (0 = off)',
+                                  0.0, 1e6)
+    n_step: int = _param(3, 'Steps of reward summed before bootstrapping (1 = the paper)',
+                         1, 100)
+    frame_stack: int = _param(1, 'Consecutive 84x84 frames given to the network (1 = the '
+                                 'paper)', 1, 16)
+    action_set: str = _param('paper', 'Actions: paper = L0.5 F0.2 R0.5, wide adds '
+                                      'forward-and-turn actions', choices=ACTION_SET_NAMES)
+    reward: str = _param('precision', 'Reward: paper = Table 2 as written, corrected = '
+                                      'turns earn +0.5 only toward the line, precision = '
+                                      'also rewards small errors below 80 px',
+                         choices=REWARD_NAMES)
+    max_episode_steps: int = _param(1_500, 'Steps after which an episode is truncated (not '
+                                           'terminated)', 1, 10**8)
+    random_start: bool = _param(True, 'Start each episode at a seeded random pose on the line '
+                                      'instead of the track start')
+    mirror_augmentation: bool = _param(True, 'Also learn from horizontally flipped frames with '
+                                             'left and right swapped (half of every batch)')
+    train_tracks: list[str] = _param(
+        ['default', 'reversed:default', 'seed:1', 'reversed:seed:1', 'seed:2',
+         'reversed:seed:2', 'seed:3', 'reversed:seed:3'],
+        "Track specs trained on in turn, one per episode ('default', a built-in name, "
+        "'seed:N', a YAML path, each optionally prefixed 'reversed:')")
+    checkpoint_interval: int = _param(10_000, 'Steps between checkpoints (last.pt)', 1, 10**9)
+    save_replay: bool = _param(False, 'Store the replay memory in checkpoints (large: '
+                                      'replay_capacity x 7 kB)')
+    torch_threads: int = _param(1, 'torch intra-op threads (1: leaves the other core to '
+                                   'rendering and the other nodes)', 1, 256)
+    learner: str = _param('thread', 'sync = updates inline (deterministic), thread = '
+                                    'updates in a background thread overlapped with acting',
+                          choices=LEARNERS)
+    bf16_autocast: bool = _param(False, 'Run updates under bfloat16 autocast (fast only on '
+                                        'CPUs with AVX512-BF16 / AMX)')
+
+    def validate(self) -> 'DqnConfig':
+        """Raise ConfigError when a value has a wrong type or is out of range."""
+        for spec in fields(self):
+            value = getattr(self, spec.name)
+            _check_type(spec.name, value, spec.type)
+            low_high = spec.metadata['range']
+            if low_high is not None and not low_high[0] <= value <= low_high[1]:
+                raise ConfigError(f'{spec.name}={value!r} is outside [{low_high[0]}, '
+                                  f'{low_high[1]}]')
+            choices = spec.metadata['choices']
+            if choices is not None and value not in choices:
+                raise ConfigError(f'{spec.name}={value!r} is not one of {", ".join(choices)}')
+        if not self.train_tracks or not all(self.train_tracks):
+            raise ConfigError('train_tracks needs at least one non-empty track spec')
+        return self
+
+    def to_ros_parameters(self) -> dict[str, Any]:
+        """Return ``{parameter name: value}`` with the same names as the fields."""
+        return asdict(self)
+
+    @classmethod
+    def from_ros_parameters(cls, values: dict[str, Any],
+                            base: 'DqnConfig | None' = None) -> 'DqnConfig':
+        """Build a validated config from parameter values; names missing keep ``base``'s."""
+        base = base or cls()
+        known = {spec.name: spec for spec in fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ConfigError(f'unknown DQN parameter(s): {", ".join(unknown)}')
+        coerced = {name: _coerce(name, value, known[name].type) for name, value in values.items()}
+        return replace(base, **coerced).validate()
+
+
+def _check_type(name: str, value: Any, annotation: Any) -> None:
+    """Raise ConfigError unless ``value`` matches the field annotation."""
+    if annotation in (int, 'int'):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif annotation in (float, 'float'):
+        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+              and math.isfinite(value))
+    elif annotation in (bool, 'bool'):
+        ok = isinstance(value, bool)
+    elif annotation in (str, 'str'):
+        ok = isinstance(value, str)
+    else:
+        ok = isinstance(value, list) and all(isinstance(item, str) for item in value)
+    if not ok:
+        raise ConfigError(f'{name}={value!r} has the wrong type (expected {annotation})')
+
+
+def _coerce(name: str, value: Any, annotation: Any) -> Any:
+    """Convert what ROS hands over (ints for floats, tuples for lists) to the field type."""
+    if annotation in (float, 'float') and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, tuple):
+        return list(value)
+    _check_type(name, value, annotation)
+    return value
+
+
+def describe(name: str) -> tuple[str, tuple[float, float] | None]:
+    """Return ``(description, (low, high) or None)`` of a field, for ParameterDescriptors."""
+    for spec in fields(DqnConfig):
+        if spec.name == name:
+            doc = spec.metadata['doc']
+            if spec.metadata['choices']:
+                doc = f'{doc} [{"|".join(spec.metadata["choices"])}]'
+            return doc, spec.metadata['range']
+    raise KeyError(f'no DQN parameter named {name!r}')
+
+
+def parameter_names() -> list[str]:
+    """Names of every hyperparameter, in declaration order."""
+    return [spec.name for spec in fields(DqnConfig)]
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    'default': {},
+    'paper': {
+        'reward': 'paper',
+        'double_dqn': False,
+        'loss': 'mse_half',
+        'max_grad_norm': 0.0,
+        'n_step': 1,
+        'frame_stack': 1,
+        'action_set': 'paper',
+        'random_start': False,
+        'mirror_augmentation': False,
+        'train_tracks': ['default'],
+    },
+}
+
+
+def preset(name: str, **overrides: Any) -> DqnConfig:
+    """Return the named preset with ``overrides`` applied, validated."""
+    if name not in PRESETS:
+        raise ConfigError(f'unknown preset {name!r}; choose one of {", ".join(PRESETS)}')
+    return DqnConfig.from_ros_parameters({**PRESETS[name], **overrides})

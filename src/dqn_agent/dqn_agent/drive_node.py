@@ -1,0 +1,119 @@
+"""
+``ros2 run dqn_agent drive``: drive /cmd_vel with the greedy policy of a checkpoint.
+
+Subscribes the DQN state ``/line_camera/state`` (mono8 84x84) and answers every new frame
+stamp exactly once with a Twist, which is what the simulator's lockstep mode needs. A frame
+whose stamp goes back in time, or comes after a gap, starts a new episode (the frame stack is
+refilled). A missing or unusable checkpoint is a clear error and exit code 1.
+"""
+
+import sys
+
+from geometry_msgs.msg import Twist
+from line_camera.image_conversion import image_to_mono, ImageConversionError
+from line_camera.parameters import declare_parameters
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Image
+import torch
+
+from .checkpoint import CheckpointError
+from .policy import GreedyPolicy
+
+NODE_NAME = 'dqn_drive'
+# name: (default, description, (low, high) or None)
+PARAMETERS = {
+    'checkpoint': ('', 'Checkpoint (.pt) whose greedy policy drives', None),
+    'device': ('cpu', "torch device of the network ('cpu', 'cuda')", None),
+    'torch_threads': (1, 'torch intra-op threads', (1, 64)),
+    'episode_gap_s': (1.0, 'A frame this much later than the previous one (or earlier) '
+                           'starts a new episode', (0.0, 3600.0)),
+}
+
+
+class DqnDriveNode(Node):
+    """Greedy DQN driver: /line_camera/state in, /cmd_vel out, one command per frame."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_parameters(self, PARAMETERS)
+        self.policy: GreedyPolicy | None = None
+        if values['checkpoint']:
+            torch.set_num_threads(values['torch_threads'])
+            try:
+                torch.empty(0, device=values['device'])
+            except (RuntimeError, ValueError) as error:
+                raise ValueError(f'device {values["device"]!r} is not usable: {error}') from None
+            self.policy = GreedyPolicy.from_checkpoint(values['checkpoint'], values['device'])
+            self.get_logger().info(f'driving with {values["checkpoint"]} (actions '
+                                   f'{", ".join(self.policy.names)})')
+        self._episode_gap_ns = int(values['episode_gap_s'] * 1e9)
+        self._last_stamp_ns: int | None = None
+        self._cmd_pub = self.create_publisher(Twist, '/cmd_vel', 10)
+        self.create_subscription(Image, '/line_camera/state', self._on_state,
+                                 qos_profile_sensor_data)
+
+    def _on_state(self, msg: Image) -> None:
+        if self.policy is None:
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp_ns == self._last_stamp_ns:
+            return
+        try:
+            state = image_to_mono(msg)
+        except ImageConversionError as error:
+            self.get_logger().warning(f'skipping a bad state image: {error}',
+                                      throttle_duration_sec=5.0)
+            return
+        if state.shape != (84, 84):
+            self.get_logger().warning(f'skipping a state image of {state.shape[1]}x'
+                                      f'{state.shape[0]} px (expected 84x84)',
+                                      throttle_duration_sec=5.0)
+            return
+        last = self._last_stamp_ns
+        if last is None or stamp_ns < last or stamp_ns - last > self._episode_gap_ns:
+            self.policy.reset()
+        self._last_stamp_ns = stamp_ns
+        linear_x, angular_z = self.policy.command(state)
+        self._publish(linear_x, angular_z)
+
+    def _publish(self, linear_x: float, angular_z: float) -> None:
+        twist = Twist()
+        twist.linear.x = linear_x
+        twist.angular.z = angular_z
+        self._cmd_pub.publish(twist)
+
+    def stop(self) -> None:
+        """Send a zero Twist so the robot does not keep the last command."""
+        self._publish(0.0, 0.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the drive node until Ctrl-C; return 1 on a missing or bad checkpoint."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DqnDriveNode()
+        if node.policy is None:
+            print('dqn_drive: no checkpoint given: use --ros-args -p checkpoint:=PATH/last.pt',
+                  file=sys.stderr)
+            return 1
+        rclpy.spin(node)
+    except (CheckpointError, ValueError) as error:
+        print(f'dqn_drive: {error}', file=sys.stderr)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            if rclpy.ok():
+                node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,99 @@
+"""
+A Gymnasium environment of the line-following task, built from the same cores as training.
+
+``LineFollowingEnv`` wraps ``fwmr_sim.task.LineFollowingTask`` (simulator + perception), the
+action set and ``EpisodeRules`` (reward, termination, truncation), so a policy trained here by
+any library sees exactly what the ``train`` node's agent sees.
+"""
+
+from typing import Any
+
+from fwmr_sim.task import LineFollowingTask
+from fwmr_sim.track import resolve_track
+import gymnasium
+from gymnasium import spaces
+from line_camera.actions import action_set
+import numpy as np
+
+from .config import DqnConfig
+from .replay import FrameStack
+from .reward import EpisodeRules
+
+
+class LineFollowingEnv(gymnasium.Env):
+    """
+    Follow a black line with the camera: observations are stacked 84x84 uint8 frames.
+
+    Observation ``Box(0, 255, (frame_stack, 84, 84), uint8)``, action ``Discrete(n)`` over the
+    config's action set. ``terminated``: the line is lost or |error| > 220 px; ``truncated``:
+    ``max_episode_steps`` reached. ``info`` holds ``seen``, ``error_px`` (only while the line
+    is seen: no NaN, so infos compare equal), ``progress_m``, ``laps``, ``cross_track_m`` and,
+    at an episode's end, ``reason``. ``reset(seed=...)``
+    follows the Gymnasium contract (same seed, same start pose); starts are random along the
+    track when ``config.random_start``.
+    """
+
+    metadata = {'render_modes': ['rgb_array'], 'render_fps': 10}
+
+    def __init__(self, track: Any = 'default', config: DqnConfig | None = None,
+                 sim_config: Any | None = None, perception_config: Any | None = None,
+                 render_mode: str | None = None) -> None:
+        self.config = (config or DqnConfig()).validate()
+        if render_mode is not None and render_mode not in self.metadata['render_modes']:
+            raise ValueError(f'render_mode {render_mode!r} is not one of '
+                             f'{self.metadata["render_modes"]}')
+        self.render_mode = render_mode
+        self.actions = tuple(action_set(self.config.action_set))
+        self.rules = EpisodeRules(self.config.reward, self.actions,
+                                  self.config.max_episode_steps)
+        self.task = LineFollowingTask(resolve_track(track) if isinstance(track, str) else track,
+                                      sim_config, perception_config)
+        self.observation_space = spaces.Box(0, 255, (self.config.frame_stack, 84, 84),
+                                            dtype=np.uint8)
+        self.action_space = spaces.Discrete(len(self.actions))
+        self._frames = FrameStack(self.config.frame_stack)
+        self._episode_steps = 0
+        self._last = None
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``seed`` seeds this and every later episode's start pose."""
+        super().reset(seed=seed)
+        task_seed = int(self.np_random.integers(2**31 - 1))
+        self._last = self.task.reset(seed=task_seed, random_start=self.config.random_start)
+        self._episode_steps = 0
+        return self._frames.reset(self._last.state), self._info()
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Drive one control period with ``actions[action]``; return the Gymnasium 5-tuple."""
+        if not self.action_space.contains(action):
+            raise ValueError(f'action {action!r} is not in {self.action_space}')
+        chosen = self.actions[int(action)]
+        self._last = self.task.step(chosen.linear_x, chosen.angular_z)
+        self._episode_steps += 1
+        measurement = self._last.measurement
+        outcome = self.rules.judge(int(action), float(measurement.error_px),
+                                   bool(measurement.seen), self._episode_steps)
+        info = self._info()
+        if outcome.terminated or outcome.truncated:
+            info['reason'] = outcome.reason
+        return (self._frames.push(self._last.state), float(outcome.reward), outcome.terminated,
+                outcome.truncated, info)
+
+    def _info(self) -> dict[str, Any]:
+        truth, measurement = self._last.ground_truth, self._last.measurement
+        info = {'seen': bool(measurement.seen), 'progress_m': float(truth.progress_m),
+                'laps': float(truth.laps), 'cross_track_m': float(truth.cross_track_m)}
+        if measurement.seen:
+            info['error_px'] = float(measurement.error_px)
+        return info
+
+    def render(self) -> np.ndarray | None:
+        """Return the last camera frame (rgb uint8) in ``rgb_array`` mode."""
+        if self.render_mode == 'rgb_array' and self._last is not None:
+            return self._last.frame
+        return None
+
+    def close(self) -> None:
+        """Release the simulator."""
+        self.task.close()

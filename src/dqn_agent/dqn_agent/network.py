@@ -1,0 +1,41 @@
+"""The paper's convolutional Q-network (Section 2.3, Figure 5)."""
+
+import torch
+from torch import nn
+
+
+class QNetwork(nn.Module):
+    """
+    Map stacked 84x84 grayscale frames to one Q-value per action.
+
+    Layers as in the paper: conv 32@8x8 stride 4, conv 64@4x4 stride 2, conv 64@3x3 stride 1,
+    each with ReLU, a dense layer of 128 ReLU units and a linear output per action. The
+    input is the raw uint8 state; the scaling to [0, 1] happens inside ``forward`` so the
+    replay memory and every caller can keep frames as uint8.
+    """
+
+    def __init__(self, in_channels: int, n_actions: int, size: int = 84) -> None:
+        super().__init__()
+        self.in_channels = in_channels
+        self.n_actions = n_actions
+        self.size = size
+        self.features = nn.Sequential(
+            nn.Conv2d(in_channels, 32, kernel_size=8, stride=4),
+            nn.ReLU(),
+            nn.Conv2d(32, 64, kernel_size=4, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(64, 64, kernel_size=3, stride=1),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+        with torch.no_grad():
+            flat_size = self.features(torch.zeros(1, in_channels, size, size)).shape[1]
+        self.head = nn.Sequential(
+            nn.Linear(flat_size, 128),
+            nn.ReLU(),
+            nn.Linear(128, n_actions),
+        )
+
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        """Return Q-values ``(batch, n_actions)`` for uint8 states ``(batch, C, H, W)``."""
+        return self.head(self.features(states.float() / 255.0))

@@ -1,0 +1,88 @@
+"""
+The greedy policy of a checkpoint, and the ``dqn`` controller of the evaluation plugin group.
+
+The checkpoint is self-contained: it names its actions (so a policy trained on the ``wide``
+set drives with it) and its frame stack depth. Loading uses ``torch.load(weights_only=True)``
+only (through ``dqn_agent.checkpoint``).
+"""
+
+import os
+from typing import Any
+
+import numpy as np
+import torch
+
+from .checkpoint import CheckpointError, load_checkpoint
+from .network import QNetwork
+from .replay import FrameStack
+
+
+class GreedyPolicy:
+    """Argmax of the Q-network over the last ``frame_stack`` frames of the episode."""
+
+    def __init__(self, network: QNetwork, commands: list[tuple[float, float]],
+                 names: list[str]) -> None:
+        self.network = network.eval()
+        self.commands = commands
+        self.names = names
+        self._frames = FrameStack(network.in_channels)
+        self._started = False
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike, device: str = 'cpu') -> 'GreedyPolicy':
+        """Load the acting network of a checkpoint (raises CheckpointError)."""
+        payload = load_checkpoint(path)
+        network_info = payload['network']
+        network = QNetwork(int(network_info['in_channels']), int(network_info['n_actions']),
+                           int(network_info['size']))
+        try:
+            network.load_state_dict(payload['agent']['online'])
+            commands = [(float(linear), float(angular))
+                        for _, linear, angular in payload['actions']]
+            names = [str(action[0]) for action in payload['actions']]
+        except (KeyError, TypeError, ValueError, RuntimeError) as error:
+            raise CheckpointError(f'checkpoint {path} has unusable weights or actions: '
+                                  f'{error}') from None
+        return cls(network.to(device), commands, names)
+
+    def reset(self) -> None:
+        """Forget the frames of the previous episode."""
+        self._started = False
+
+    def decide(self, state: np.ndarray) -> int:
+        """Return the greedy action index for the next uint8 84x84 frame of the episode."""
+        state = np.asarray(state, dtype=np.uint8)
+        stack = self._frames.push(state) if self._started else self._frames.reset(state)
+        self._started = True
+        parameter = next(self.network.parameters())
+        tensor = torch.from_numpy(stack)[None].to(parameter.device)
+        with torch.no_grad():
+            return int(self.network(tensor)[0].argmax())
+
+    def command(self, state: np.ndarray) -> tuple[float, float]:
+        """Return ``(linear_x, angular_z)`` of the greedy action for the next frame."""
+        return self.commands[self.decide(state)]
+
+
+class DqnController:
+    """The evaluation plugin protocol over a GreedyPolicy: ``reset()``, ``act(observation)``."""
+
+    def __init__(self, policy: GreedyPolicy) -> None:
+        self.policy = policy
+
+    def reset(self) -> None:
+        """Start a new episode."""
+        self.policy.reset()
+
+    def act(self, observation: Any) -> tuple[float, float]:
+        """Return ``(linear_x, angular_z)`` for a fwmr_sim Observation (uses ``.state``)."""
+        return self.policy.command(observation.state)
+
+
+def make_controller(checkpoint: str = '', device: str = 'cpu',
+                    torch_threads: str = '1') -> DqnController:
+    """Build the ``dqn`` evaluation controller (options are strings, as the report passes)."""
+    if not checkpoint:
+        raise CheckpointError('the dqn controller needs checkpoint=PATH')
+    torch.set_num_threads(int(torch_threads))
+    return DqnController(GreedyPolicy.from_checkpoint(checkpoint, device=device))

@@ -1,0 +1,258 @@
+"""
+Replay memory: a preallocated uint8 ring of single frames, with n-step sampling.
+
+Every observation is stored once (SB3's ``optimize_memory_usage`` idea): an episode of T
+transitions takes T + 1 slots (its T observations that an action was taken from, plus the
+final observation). Stacks of ``frame_stack`` frames are rebuilt from indices at sample time;
+before an episode's first frame the first frame is repeated, exactly as ``FrameStack`` does
+while acting, so a stack never mixes two episodes.
+
+n-step returns are computed at sample time and cut at episode ends: after a *terminated*
+transition nothing is bootstrapped; after a *truncated* one the target bootstraps from the
+observation where the episode was cut, as if it had gone on.
+"""
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Batch:
+    """
+    A sampled minibatch.
+
+    ``states``/``next_states`` are uint8 ``(B, frame_stack, H, W)``; the TD target of each row
+    is ``returns + discounts * max_a Q(next_states, a)`` (``discounts`` already holds
+    ``gamma ** n`` and is 0 after a terminated transition).
+    """
+
+    states: np.ndarray
+    actions: np.ndarray
+    returns: np.ndarray
+    next_states: np.ndarray
+    discounts: np.ndarray
+
+
+class FrameStack:
+    """The last ``depth`` frames of the current episode, the first frame repeated at the start."""
+
+    def __init__(self, depth: int) -> None:
+        self._frames: deque[np.ndarray] = deque(maxlen=depth)
+        self.depth = depth
+
+    def reset(self, frame: np.ndarray) -> np.ndarray:
+        """Start a new episode with ``frame``; return the stack ``(depth, H, W)``."""
+        self._frames.clear()
+        self._frames.extend([frame] * self.depth)
+        return self.array()
+
+    def push(self, frame: np.ndarray) -> np.ndarray:
+        """Append the next frame of the episode; return the stack."""
+        if not self._frames:
+            raise RuntimeError('FrameStack.push before reset')
+        self._frames.append(frame)
+        return self.array()
+
+    def array(self) -> np.ndarray:
+        """Return the stack as one uint8 array, oldest frame first."""
+        return np.stack(self._frames)
+
+
+class ReplayBuffer:
+    """
+    Ring of uint8 frames with per-transition action, reward, terminated and truncated flags.
+
+    Use ``start_episode(first_frame)`` once per episode, then ``append(action, reward,
+    next_frame, terminated, truncated)`` per step; after an append that ends the episode the
+    next call must be ``start_episode``.
+    """
+
+    def __init__(self, capacity: int, frame_shape: tuple[int, int] = (84, 84),
+                 frame_stack: int = 1, n_step: int = 1, gamma: float = 0.99,
+                 seed: int | Sequence[int] = 0) -> None:
+        if capacity < frame_stack + n_step + 1:
+            raise ValueError(f'replay capacity {capacity} is too small for frame_stack '
+                             f'{frame_stack} and n_step {n_step}')
+        self.capacity = capacity
+        self.frame_shape = tuple(frame_shape)
+        self.frame_stack = frame_stack
+        self.n_step = n_step
+        self.gamma = gamma
+        self._frames = np.zeros((capacity, *self.frame_shape), dtype=np.uint8)
+        self._actions = np.zeros(capacity, dtype=np.int64)
+        self._rewards = np.zeros(capacity, dtype=np.float32)
+        self._terminated = np.zeros(capacity, dtype=bool)
+        self._truncated = np.zeros(capacity, dtype=bool)
+        self._has_action = np.zeros(capacity, dtype=bool)
+        self._episode_step = np.zeros(capacity, dtype=np.int64)
+        self._written = 0  # absolute index of the next slot; slot = index % capacity
+        self._episode_open = False
+        self._rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        """Return the number of frames held."""
+        return min(self._written, self.capacity)
+
+    @property
+    def transitions(self) -> int:
+        """Count the stored transitions: frames that have an action."""
+        return int(self._has_action[:len(self)].sum())
+
+    def start_episode(self, frame: np.ndarray) -> None:
+        """Store the first observation of a new episode."""
+        self._write_frame(frame, episode_step=0)
+        self._episode_open = True
+
+    def append(self, action: int, reward: float, next_frame: np.ndarray,
+               terminated: bool, truncated: bool) -> None:
+        """Record the action taken from the newest frame, its reward and the next frame."""
+        if not self._episode_open:
+            raise RuntimeError('ReplayBuffer.append without an open episode (start_episode)')
+        slot = (self._written - 1) % self.capacity
+        self._actions[slot] = action
+        self._rewards[slot] = reward
+        self._terminated[slot] = terminated
+        self._truncated[slot] = truncated
+        self._has_action[slot] = True
+        self._write_frame(next_frame, episode_step=self._episode_step[slot] + 1)
+        self._episode_open = not (terminated or truncated)
+
+    def abandon_episode(self) -> None:
+        """
+        Close the open episode without a final transition (the run was cut off).
+
+        Its last frame keeps no action, so the n-step windows that would need it are never
+        sampled.
+        """
+        self._episode_open = False
+
+    def _write_frame(self, frame: np.ndarray, episode_step: int) -> None:
+        frame = np.asarray(frame)
+        if frame.shape != self.frame_shape or frame.dtype != np.uint8:
+            raise ValueError(f'replay frames must be uint8 {self.frame_shape}, got '
+                             f'{frame.dtype} {frame.shape}')
+        slot = self._written % self.capacity
+        self._frames[slot] = frame
+        self._has_action[slot] = False
+        self._terminated[slot] = False
+        self._truncated[slot] = False
+        self._episode_step[slot] = episode_step
+        self._written += 1
+
+    def can_sample(self, batch_size: int) -> bool:
+        """Return True once at least ``batch_size`` complete transitions are stored."""
+        return self.transitions >= batch_size + self.n_step
+
+    def sample(self, batch_size: int) -> Batch:
+        """Draw ``batch_size`` transitions uniformly with the seeded generator."""
+        if not self.can_sample(batch_size):
+            raise RuntimeError(f'only {self.transitions} transitions stored, need '
+                               f'{batch_size + self.n_step}')
+        oldest = self._written - len(self)
+        chosen: list[np.ndarray] = []
+        missing = batch_size
+        while missing > 0:
+            candidates = self._rng.integers(oldest, self._written, size=2 * missing)
+            valid = self._valid(candidates, oldest)
+            picked = candidates[valid][:missing]
+            chosen.append(picked)
+            missing -= len(picked)
+        return self._gather(np.concatenate(chosen))
+
+    def _valid(self, starts: np.ndarray, oldest: int) -> np.ndarray:
+        """Transitions whose stack is still stored and whose n steps are all recorded."""
+        slots = starts % self.capacity
+        stack_reach = np.minimum(self.frame_stack - 1, self._episode_step[slots])
+        valid = self._has_action[slots] & (starts - stack_reach >= oldest)
+        _, _, _, complete = self._n_step(starts)
+        return valid & complete
+
+    def _n_step(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                   np.ndarray]:
+        """Return (returns, discounts, steps taken, complete) of n-step windows from starts."""
+        returns = np.zeros(len(starts), dtype=np.float64)
+        discount = np.ones(len(starts), dtype=np.float64)
+        steps = np.zeros(len(starts), dtype=np.int64)
+        running = np.ones(len(starts), dtype=bool)
+        complete = np.ones(len(starts), dtype=bool)
+        ended_terminal = np.zeros(len(starts), dtype=bool)
+        for offset in range(self.n_step):
+            index = starts + offset
+            slot = index % self.capacity
+            recorded = (index < self._written) & self._has_action[slot]
+            complete &= ~running | recorded
+            running &= recorded
+            returns += np.where(running, discount * self._rewards[slot], 0.0)
+            discount = np.where(running, discount * self.gamma, discount)
+            steps += running
+            ended_terminal |= running & self._terminated[slot]
+            running &= ~(self._terminated[slot] | self._truncated[slot])
+        discount = np.where(ended_terminal, 0.0, discount)
+        return returns, discount, steps, complete
+
+    def _stacks(self, ends: np.ndarray) -> np.ndarray:
+        """Gather ``(B, frame_stack, H, W)`` stacks whose newest frames are at ``ends``."""
+        reach = self._episode_step[ends % self.capacity]
+        depth = self.frame_stack
+        offsets = np.arange(depth - 1, -1, -1)
+        sources = ends[:, None] - np.minimum(offsets[None, :], reach[:, None])
+        return self._frames[sources % self.capacity]
+
+    def _gather(self, starts: np.ndarray) -> Batch:
+        returns, discounts, steps, _ = self._n_step(starts)
+        return Batch(
+            states=self._stacks(starts),
+            actions=self._actions[starts % self.capacity].copy(),
+            returns=returns.astype(np.float32),
+            next_states=self._stacks(starts + steps),
+            discounts=discounts.astype(np.float32),
+        )
+
+    def state_dict(self) -> dict:
+        """Return the whole memory as tensors and plain values (torch.load weights_only safe)."""
+        held = len(self)
+        order = (np.arange(self._written - held, self._written) % self.capacity)
+        return {
+            'capacity': self.capacity,
+            'frame_shape': list(self.frame_shape),
+            'frame_stack': self.frame_stack,
+            'n_step': self.n_step,
+            'written': self._written,
+            'episode_open': self._episode_open,
+            'frames': torch.from_numpy(self._frames[order]),
+            'actions': torch.from_numpy(self._actions[order]),
+            'rewards': torch.from_numpy(self._rewards[order]),
+            'terminated': torch.from_numpy(self._terminated[order]),
+            'truncated': torch.from_numpy(self._truncated[order]),
+            'has_action': torch.from_numpy(self._has_action[order]),
+            'episode_step': torch.from_numpy(self._episode_step[order]),
+            'rng': self._rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a memory saved by ``state_dict`` (same capacity, frame shape and stack)."""
+        expected = (self.capacity, list(self.frame_shape))
+        found = (state['capacity'], list(state['frame_shape']))
+        if found != expected:
+            raise ValueError(f'replay memory of capacity/frame shape {found} does not fit '
+                             f'{expected}')
+        written = int(state['written'])
+        held = min(written, self.capacity)
+        order = np.arange(written - held, written) % self.capacity
+        for name, array in (('frames', self._frames), ('actions', self._actions),
+                            ('rewards', self._rewards), ('terminated', self._terminated),
+                            ('truncated', self._truncated), ('has_action', self._has_action),
+                            ('episode_step', self._episode_step)):
+            values = state[name].numpy()
+            if len(values) != held:
+                raise ValueError(f'replay memory field {name} holds {len(values)} rows, '
+                                 f'expected {held}')
+            array[order] = values
+        self._written = written
+        # Whatever episode was open when saving is over: training resumes with a new one.
+        self._episode_open = False
+        self._rng.bit_generator.state = state['rng']

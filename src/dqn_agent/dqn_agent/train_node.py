@@ -1,0 +1,382 @@
+"""
+``ros2 run dqn_agent train``: the product's main job.
+
+With no arguments it starts the graph it needs as child processes (``fwmr_sim`` in lockstep,
+``line_camera``, ``line_error_monitor``), on the user's ``ROS_DOMAIN_ID`` and localhost-only
+discovery unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise, then trains the DQN online
+through that graph: every frame's DQN state and line error come in over DDS, every decision goes
+out on ``/cmd_vel``, which steps the simulator one control period. ``--attach`` trains against
+a graph that is already running instead.
+
+Nothing is lost: checkpoints are written atomically every ``checkpoint_interval`` steps, on
+Ctrl-C (SIGINT/SIGTERM) and when a child process dies; ``--resume`` continues a run.
+"""
+
+import argparse
+from datetime import datetime
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+from typing import Optional
+
+from geometry_msgs.msg import PointStamped, Twist
+from line_camera.image_conversion import image_to_mono, ImageConversionError
+from line_camera.parameters import declare_parameters
+from line_camera.perception import LineMeasurement
+from rcl_interfaces.srv import SetParameters
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+
+from .checkpoint import CheckpointError
+from .config import ConfigError, describe, DqnConfig, parameter_names, preset, PRESETS
+from .supervisor import ChildError, ChildSpec, describe_exit, GraphSupervisor
+from .training import Decision, load_run_config, TrainingError, TrainingSession
+
+NODE_NAME = 'dqn_agent'
+SIM_NODE = 'fwmr_sim'
+RUNS_DIR = Path('runs')
+# Parameters of the node itself (the DQN hyperparameters come from DqnConfig).
+NODE_PARAMETERS = {
+    'stall_timeout': (5.0, 'Seconds without a new frame before the episode is cut off and the '
+                           'simulator reset', (0.1, 3600.0)),
+    'reset_service': (f'/{SIM_NODE}/reset', 'std_srvs/Trigger service that starts an episode',
+                      None),
+    'simulator_node': (f'/{SIM_NODE}', 'Node whose track and seed parameters are set before '
+                                       'each reset', None),
+    'progress_period': (0.5, 'Seconds between progress bar updates', (0.05, 60.0)),
+}
+# Frames of different stamps kept while their other half is on its way.
+MAX_PENDING_FRAMES = 8
+
+
+class _Frame:
+    """The halves of one camera frame: DQN state and line error, plus ground truth."""
+
+    __slots__ = ('state', 'measurement', 'ground_truth')
+
+    def __init__(self):
+        self.state = None
+        self.measurement = None
+        self.ground_truth = None
+
+
+class _GroundTruth:
+    """What the session reads of the simulator's ground truth."""
+
+    __slots__ = ('cross_track_m', 'progress_m', 'laps')
+
+    def __init__(self, msg: PointStamped):
+        self.cross_track_m = msg.point.x
+        self.progress_m = msg.point.y
+        self.laps = msg.point.z
+
+
+def measurement_from_msg(msg: PointStamped) -> LineMeasurement:
+    """Turn a ``/line_error`` message back into a LineMeasurement (see ARCHITECTURE.md)."""
+    seen = msg.point.z > 0.5 and math.isfinite(msg.point.x)
+    return LineMeasurement(seen=seen, error_px=msg.point.x if seen else math.nan,
+                           setpoint_x=msg.point.y if seen else math.nan,
+                           feedback_x=math.nan, rect=None)
+
+
+class DqnTrainNode(Node):
+    """Online DQN trainer: /line_camera/state + /line_error in, /cmd_vel out, one per frame."""
+
+    def __init__(self, session: Optional[TrainingSession] = None, config_preset: str = 'default',
+                 **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        base = preset(config_preset)
+        table = {name: (getattr(base, name), *describe(name)) for name in parameter_names()}
+        self.config = DqnConfig.from_ros_parameters(declare_parameters(self, table))
+        self.settings = declare_parameters(self, NODE_PARAMETERS)
+        self.session = session
+        self._frames: dict = {}
+        self._last_stamp = -1
+        self._last_frame_time = time.monotonic()
+        self._current_track = None
+        self._reset_future = None
+        self.stop_reason: Optional[str] = None
+        self.exit_code = 0
+        self._cmd_pub = self.create_publisher(Twist, '/cmd_vel', 10)
+        self.create_subscription(Image, '/line_camera/state', self._on_state,
+                                 qos_profile_sensor_data)
+        self.create_subscription(PointStamped, '/line_error', self._on_error, 10)
+        self.create_subscription(PointStamped, '/ground_truth/track_error',
+                                 self._on_ground_truth, 10)
+        self._reset_client = self.create_client(Trigger, self.settings['reset_service'])
+        self._sim_parameters = self.create_client(
+            SetParameters, f"{self.settings['simulator_node']}/set_parameters")
+        self.create_timer(min(1.0, self.settings['stall_timeout'] / 4), self._check_stall)
+
+    # --- frames -------------------------------------------------------------------------
+    def _frame(self, stamp) -> Optional[_Frame]:
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        if stamp_ns <= self._last_stamp:
+            return None  # a republished or late copy of a frame already answered
+        frame = self._frames.get(stamp_ns)
+        if frame is None:
+            frame = self._frames[stamp_ns] = _Frame()
+            while len(self._frames) > MAX_PENDING_FRAMES:
+                del self._frames[min(self._frames)]
+        return frame
+
+    def _on_state(self, msg: Image) -> None:
+        frame = self._frame(msg.header.stamp)
+        if frame is None:
+            return
+        try:
+            frame.state = image_to_mono(msg)
+        except ImageConversionError as error:
+            self.get_logger().warn(f'skipping DQN state: {error}', throttle_duration_sec=5.0)
+            return
+        self._maybe_decide(msg.header.stamp)
+
+    def _on_error(self, msg: PointStamped) -> None:
+        frame = self._frame(msg.header.stamp)
+        if frame is None:
+            return
+        frame.measurement = measurement_from_msg(msg)
+        self._maybe_decide(msg.header.stamp)
+
+    def _on_ground_truth(self, msg: PointStamped) -> None:
+        frame = self._frame(msg.header.stamp)
+        if frame is not None:
+            frame.ground_truth = _GroundTruth(msg)
+
+    def _maybe_decide(self, stamp) -> None:
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        frame = self._frames[stamp_ns]
+        if frame.state is None or frame.measurement is None or self.session is None:
+            return
+        for older in [key for key in self._frames if key <= stamp_ns]:
+            del self._frames[older]
+        self._last_stamp = stamp_ns
+        self._last_frame_time = time.monotonic()
+        if self.session.done:
+            self.stop(f'trained {self.session.steps} steps')
+            return
+        decision = self.session.on_frame(frame.state, frame.measurement, frame.ground_truth)
+        if decision.episode_over:
+            self.begin_episode()
+        else:
+            self._publish(decision)
+
+    def _publish(self, decision: Decision) -> None:
+        msg = Twist()
+        msg.linear.x = float(decision.linear_x)
+        msg.angular.z = float(decision.angular_z)
+        self._cmd_pub.publish(msg)
+
+    def publish_stop(self) -> None:
+        """Send a zero Twist: the robot must not keep moving when training stops."""
+        self._cmd_pub.publish(Twist())
+
+    # --- episodes -----------------------------------------------------------------------
+    def begin_episode(self) -> None:
+        """Ask the simulator for the session's next episode (track, seed, start pose)."""
+        plan = self.session.next_episode()
+        parameters = [Parameter('seed', value=plan.seed),
+                      Parameter('reset_pose', value='random' if plan.random_start else 'start')]
+        if plan.track != self._current_track:
+            parameters.append(Parameter('track', value=plan.track))
+            self._current_track = plan.track
+        if self._sim_parameters.service_is_ready():
+            request = SetParameters.Request(
+                parameters=[parameter.to_parameter_msg() for parameter in parameters])
+            self._sim_parameters.call_async(request)
+        self._last_frame_time = time.monotonic()
+        # The reset's first frame has a new stamp: it starts the episode when it arrives, so
+        # the response itself is not awaited (it would only add latency).
+        self._reset_future = self._reset_client.call_async(Trigger.Request())
+
+    def _check_stall(self) -> None:
+        if self.session is None or self.stop_reason is not None:
+            return
+        silent = time.monotonic() - self._last_frame_time
+        if silent < self.settings['stall_timeout']:
+            return
+        if not self._reset_client.service_is_ready():
+            self.get_logger().warn(f"waiting for {self.settings['reset_service']}",
+                                   throttle_duration_sec=10.0)
+            return
+        if self.session.in_episode:
+            self.get_logger().warn(f'no new frame for {silent:.1f} s: cutting the episode off '
+                                   'and resetting the simulator')
+            self.session.abort_episode('stalled')
+        self.begin_episode()
+
+    def stop(self, reason: str, exit_code: int = 0) -> None:
+        """Make the spin loop end (first reason wins)."""
+        if self.stop_reason is None:
+            self.stop_reason = reason
+            self.exit_code = exit_code
+
+
+def _parse_arguments(argv) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog='ros2 run dqn_agent train',
+        description='Train the DQN line follower online through the ROS 2 graph. '
+                    'Hyperparameters are ROS parameters: --ros-args -p name:=value or '
+                    '--params-file FILE (defaults: share/dqn_agent/config/train.yaml).')
+    parser.add_argument('--run-dir', type=Path,
+                        help='where logs and checkpoints go (default: runs/<date-time>)')
+    parser.add_argument('--resume', nargs='?', const='latest', metavar='RUN_DIR',
+                        help='continue a run (default: the newest under runs/)')
+    parser.add_argument('--preset', choices=sorted(PRESETS), default='default',
+                        help="'paper' reproduces the paper exactly; 'default' is corrected")
+    parser.add_argument('--attach', action='store_true',
+                        help='train against a graph that is already running (start no children)')
+    parser.add_argument('--record', action='store_true',
+                        help='record the graph to <run-dir>/recording.mcap (monitor option)')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    return parser.parse_args(argv)
+
+
+def _run_dir(args: argparse.Namespace) -> Path:
+    if args.resume == 'latest':
+        runs = sorted(path.parent for path in RUNS_DIR.glob('*/last.pt'))
+        if not runs:
+            raise TrainingError(f'nothing to resume: no {RUNS_DIR}/*/last.pt')
+        return runs[-1]
+    if args.resume:
+        return Path(args.resume)
+    if args.run_dir:
+        return args.run_dir
+    return RUNS_DIR / datetime.now().strftime('%Y%m%d-%H%M%S')
+
+
+def graph_children(config: DqnConfig, run_dir: Path, record: bool) -> list:
+    """Return the child processes a training run starts."""
+    first_track = config.train_tracks[0]
+    monitor = {'csv_path': str(run_dir / 'monitor.csv'), 'use_sim_time': True}
+    if record:
+        monitor['record_path'] = str(run_dir / 'recording.mcap')
+    return [
+        ChildSpec(SIM_NODE, 'fwmr_sim', 'fwmr_sim',
+                  {'mode': 'lockstep', 'track': first_track, 'seed': config.seed,
+                   'reset_pose': 'random' if config.random_start else 'start'}),
+        ChildSpec('line_camera', 'line_camera', 'line_camera', {'use_sim_time': True}),
+        ChildSpec('line_error_monitor', 'line_error_monitor', 'monitor', monitor),
+    ]
+
+
+class ProgressBar:
+    """One status line: a live bar on a terminal, a log line every 10 s otherwise."""
+
+    def __init__(self, stream=sys.stderr, enabled: bool = True):
+        self._stream = stream
+        self._live = enabled and stream.isatty()
+        self._enabled = enabled
+        self._last_log = 0.0
+
+    def show(self, session: TrainingSession) -> None:
+        """Draw the current progress."""
+        if not self._enabled:
+            return
+        progress, health = session.progress(), session.health
+        share = progress.steps / max(progress.total_steps, 1)
+        eta = '--:--' if not math.isfinite(progress.eta_s) else \
+            time.strftime('%H:%M:%S', time.gmtime(progress.eta_s))
+        line = (f'{share:6.1%} | step {progress.steps:,}/{progress.total_steps:,} | '
+                f'ep {progress.episodes} | eps {progress.epsilon:.2f} | '
+                f'avg R {progress.mean_reward:7.2f} | {progress.steps_per_s:5.1f} steps/s | '
+                f'ETA {eta} | fwd {health.forward_share:.0%} | '
+                f'progress {health.progress_m:.1f} m')
+        if self._live:
+            width = 28
+            filled = int(share * width)
+            self._stream.write('\r[' + '#' * filled + '.' * (width - filled) + '] ' + line +
+                               '\033[K')
+            self._stream.flush()
+        elif time.monotonic() - self._last_log >= 10.0:
+            self._last_log = time.monotonic()
+            self._stream.write(line + '\n')
+            self._stream.flush()
+        if health.warning:
+            self.message(f'WARNING: {health.warning}', throttle_s=60.0)
+
+    def message(self, text: str, throttle_s: float = 0.0) -> None:
+        """Print a message on its own line without breaking the bar."""
+        now = time.monotonic()
+        if throttle_s and now - getattr(self, '_last_message', -math.inf) < throttle_s:
+            return
+        self._last_message = now
+        self._stream.write(('\r\033[K' if self._live else '') + text + '\n')
+        self._stream.flush()
+
+
+def main(args=None) -> int:
+    """Run a training job; return the process exit code."""
+    argv = sys.argv if args is None else args
+    options = _parse_arguments(rclpy.utilities.remove_ros_args(argv)[1:])
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    stop_signal = []
+
+    def on_signal(signum, _frame):
+        stop_signal.append(signum)
+        if len(stop_signal) > 1:
+            sys.stderr.write('\nstill saving the checkpoint, please wait...\n')
+
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node = supervisor = session = None
+    bar = ProgressBar(enabled=not options.no_progress)
+    try:
+        run_dir = _run_dir(options)
+        resume = options.resume is not None
+        node = DqnTrainNode(config_preset=options.preset)
+        config = load_run_config(run_dir) if resume else node.config
+        if resume:
+            config = DqnConfig.from_ros_parameters(
+                {'total_steps': max(node.config.total_steps, config.total_steps)}, base=config)
+        import torch
+
+        torch.set_num_threads(config.torch_threads)
+        session = TrainingSession(config, run_dir, resume=resume)
+        node.session = session
+        state = f'resumed at step {session.steps}' if resume else 'new run'
+        bar.message(f'run directory: {run_dir} ({state}); '
+                    f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
+        if not options.attach:
+            supervisor = GraphSupervisor(graph_children(config, run_dir, options.record),
+                                         run_dir / 'logs')
+            supervisor.start(lambda child, code: node.stop(
+                f"child process '{child.spec.name}' ended unexpectedly ({describe_exit(code)}); "
+                f'its log: {child.log_path}', exit_code=1))
+        node.create_timer(node.settings['progress_period'], lambda: bar.show(session))
+        node.begin_episode()
+        while rclpy.ok() and node.stop_reason is None and not stop_signal:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if stop_signal:
+            node.stop(f'stopped by {signal.Signals(stop_signal[0]).name}')
+        node.publish_stop()
+        path = session.save()
+        bar.message(f'{node.stop_reason}; checkpoint saved: {path} (step {session.steps}, '
+                    f'{session.episodes} episodes)')
+        if node.exit_code == 0 and not stop_signal:
+            bar.message(f'resume with: ros2 run dqn_agent train --resume {run_dir}')
+        return node.exit_code
+    except (ConfigError, CheckpointError, TrainingError, ChildError) as error:
+        bar.message(f'error: {error}')
+        return 1
+    finally:
+        if supervisor is not None:
+            supervisor.stop()
+        if session is not None:
+            session.close()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,385 @@
+"""
+TrainingSession: the training logic shared by the ROS ``train`` node and in-process training.
+
+The caller owns the environment. Per episode it asks ``next_episode()`` which track, seed and
+start to reset to, resets, then feeds every frame to ``on_frame(state, measurement,
+ground_truth)`` and executes the returned ``Decision`` until ``decision.episode_over``. The
+session computes the reward from the previous action and the current error, decides
+termination (line lost or |error| > 220 px) versus truncation (``max_episode_steps``), runs
+the agent, logs each episode to ``episodes.csv`` and TensorBoard, and checkpoints every
+``checkpoint_interval`` steps (``save()`` at any time, e.g. on Ctrl-C).
+
+``episodes.csv`` columns: ``episode`` (0-based), ``total_steps`` (after the episode),
+``n_step`` (the episode's length in steps: the paper's "n_step", not the n of n-step
+returns), ``reward`` (sum), ``average_reward`` (mean of the last 100 episodes' reward, the
+paper's Figure 9), ``forward_share`` (share of actions that drive forward), ``progress_m`` and
+``laps`` (ground truth at the episode's end, empty without ground truth), ``terminated``,
+``truncated`` (both 0 for an episode cut off by the caller), ``epsilon``, ``loss`` (last
+update) and ``wall_time_s`` (training time so far, carried over on resume).
+"""
+
+from collections import deque
+import csv
+from dataclasses import dataclass
+import math
+import os
+from pathlib import Path
+import time
+from typing import Any, Callable
+
+from line_camera.actions import Action, action_set
+import numpy as np
+
+from .agent import DqnAgent
+from .checkpoint import check_compatible, CheckpointError, load_checkpoint, save_checkpoint
+from .config import ConfigError, DqnConfig
+from .reward import EpisodeRules
+
+CSV_COLUMNS = ('episode', 'total_steps', 'n_step', 'reward', 'average_reward', 'forward_share',
+               'progress_m', 'laps', 'terminated', 'truncated', 'epsilon', 'loss', 'wall_time_s')
+AVERAGE_WINDOW = 100
+HEALTH_WINDOW = 20
+LAST_CHECKPOINT = 'last.pt'
+BEST_CHECKPOINT = 'best.pt'
+# Fields that may differ between a run and its resumption: they do not change what is learned.
+RESUME_OVERRIDABLE = ('total_steps', 'checkpoint_interval', 'save_replay', 'torch_threads',
+                      'learner', 'bf16_autocast')
+
+
+class TrainingError(RuntimeError):
+    """A run directory cannot be used as asked (a finished run in the way, nothing to resume)."""
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What to do with the frame just seen: a command, or end the episode and reset."""
+
+    action_index: int
+    linear_x: float
+    angular_z: float
+    episode_over: bool
+    reason: str = ''
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """How to reset for the next episode: which track spec, seed and start pose."""
+
+    episode: int
+    track: str
+    seed: int
+    random_start: bool
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A snapshot for a progress bar."""
+
+    steps: int
+    total_steps: int
+    episodes: int
+    epsilon: float
+    mean_reward: float
+    steps_per_s: float
+    eta_s: float
+    loss: float
+
+
+@dataclass(frozen=True)
+class Health:
+    """Signs of a degenerate policy over the last episodes (judge by progress, not error)."""
+
+    episodes: int
+    forward_share: float
+    progress_m: float
+    laps: float
+    warning: str
+
+
+@dataclass
+class _Episode:
+    """Running totals of the episode in progress."""
+
+    steps: int = 0
+    reward: float = 0.0
+    forward_actions: int = 0
+    progress_m: float = math.nan
+    laps: float = math.nan
+
+
+def load_run_config(run_dir: str | os.PathLike) -> DqnConfig:
+    """Return the config a run directory's last checkpoint was trained with."""
+    path = Path(run_dir) / LAST_CHECKPOINT
+    try:
+        return DqnConfig.from_ros_parameters(load_checkpoint(path)['config'])
+    except ConfigError as error:
+        raise CheckpointError(f'checkpoint {path} holds an unusable config: {error}') from None
+
+
+def episode_seed(config: DqnConfig, episode: int) -> int:
+    """Return the reset seed of ``episode``: a fixed function of the run seed."""
+    return int(np.random.SeedSequence([config.seed, 3, episode]).generate_state(1)[0])
+
+
+class TrainingSession:
+    """
+    Reward, episode bookkeeping, logging and checkpoints around a DqnAgent.
+
+    ``run_dir`` receives ``episodes.csv``, TensorBoard events under ``tensorboard/``, and
+    ``last.pt`` / ``best.pt`` (best 100-episode average reward). With ``resume=True`` the
+    session continues from ``run_dir/last.pt``; otherwise ``run_dir`` must not hold a run.
+    """
+
+    def __init__(self, config: DqnConfig, run_dir: str | os.PathLike, resume: bool = False,
+                 device: str = 'cpu', tensorboard: bool = True,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.config = config.validate()
+        self.run_dir = Path(run_dir)
+        self.actions: tuple[Action, ...] = tuple(action_set(config.action_set))
+        self.rules = EpisodeRules(config.reward, self.actions, config.max_episode_steps)
+        self._clock = clock
+        last = self.run_dir / LAST_CHECKPOINT
+        if resume and not last.is_file():
+            raise TrainingError(f'nothing to resume: {last} does not exist')
+        if not resume and last.exists():
+            raise TrainingError(f'{self.run_dir} already holds a run ({last}); resume it or '
+                                'choose another run directory')
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.agent = DqnAgent(config, len(self.actions), device=device)
+        self.episodes = 0
+        self._rewards: deque[float] = deque(maxlen=AVERAGE_WINDOW)
+        self._recent: deque[tuple[float, float, float]] = deque(maxlen=HEALTH_WINDOW)
+        self._best_average = -math.inf
+        self._wall_offset = 0.0
+        if resume:
+            self._restore(last)
+        self._started = clock()
+        self._rate_samples: deque[tuple[float, int]] = deque([(self._started, self.steps)],
+                                                             maxlen=30)
+        self._episode: _Episode | None = None
+        self._last_action = -1
+        self._next_checkpoint = (self.steps // config.checkpoint_interval + 1) \
+            * config.checkpoint_interval
+        self._csv_path = self.run_dir / 'episodes.csv'
+        self._prepare_csv()
+        self._writer = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+            self._writer = SummaryWriter(str(self.run_dir / 'tensorboard'),
+                                         purge_step=self.steps if resume else None)
+
+    @property
+    def steps(self) -> int:
+        """Return the environment steps trained so far."""
+        return self.agent.steps
+
+    @property
+    def done(self) -> bool:
+        """Return True once ``total_steps`` steps are trained."""
+        return self.steps >= self.config.total_steps
+
+    @property
+    def in_episode(self) -> bool:
+        """Return True while an episode is running (its first frame has been seen)."""
+        return self._episode is not None
+
+    def next_episode(self) -> EpisodePlan:
+        """Return how to reset for the next episode (tracks taken in turn, seeded starts)."""
+        tracks = self.config.train_tracks
+        return EpisodePlan(episode=self.episodes, track=tracks[self.episodes % len(tracks)],
+                           seed=episode_seed(self.config, self.episodes),
+                           random_start=self.config.random_start)
+
+    def on_frame(self, state: np.ndarray, measurement: Any,
+                 ground_truth: Any | None = None) -> Decision:
+        """
+        Take the next frame and return what to do.
+
+        ``state`` is the uint8 84x84 DQN input, ``measurement`` a LineMeasurement (``seen``,
+        ``error_px``), ``ground_truth`` a GroundTruth (``progress_m``, ``laps``) or None. The
+        first frame after a reset begins an episode; a decision with ``episode_over`` asks the
+        caller to reset.
+        """
+        if self._episode is None:
+            self._episode = _Episode()
+            self._note_ground_truth(ground_truth)
+            return self._command(self.agent.begin_episode(state))
+        episode = self._episode
+        episode.steps += 1
+        outcome = self.rules.judge(self._last_action, float(measurement.error_px),
+                                   bool(measurement.seen), episode.steps)
+        episode.reward += outcome.reward
+        self._note_ground_truth(ground_truth)
+        action = self.agent.step(state, outcome.reward, outcome.terminated, outcome.truncated)
+        if self.steps >= self._next_checkpoint:
+            self._next_checkpoint += self.config.checkpoint_interval
+            self.save()
+        if action is None:
+            self._finish_episode(outcome.terminated, outcome.truncated)
+            return Decision(-1, 0.0, 0.0, True, outcome.reason)
+        return self._command(action)
+
+    def abort_episode(self, reason: str = 'cut off') -> None:
+        """
+        End the running episode without a last transition (e.g. the simulator stalled).
+
+        It is logged with terminated = truncated = 0, and ``reason`` goes to TensorBoard.
+        """
+        if self._episode is None:
+            return
+        self.agent.abandon_episode()
+        if self._writer is not None:
+            self._writer.add_text('episode/cut_off', f'episode {self.episodes}: {reason}',
+                                  self.steps)
+        self._finish_episode(False, False)
+
+    def _command(self, action: int) -> Decision:
+        self._last_action = action
+        if self.actions[action].linear_x > 0.0:
+            self._episode.forward_actions += 1
+        chosen = self.actions[action]
+        return Decision(action, chosen.linear_x, chosen.angular_z, False)
+
+    def _note_ground_truth(self, ground_truth: Any | None) -> None:
+        if ground_truth is not None:
+            self._episode.progress_m = float(ground_truth.progress_m)
+            self._episode.laps = float(ground_truth.laps)
+
+    def _finish_episode(self, terminated: bool, truncated: bool) -> None:
+        episode, self._episode = self._episode, None
+        self._rewards.append(episode.reward)
+        forward_share = episode.forward_actions / max(episode.steps, 1)
+        self._recent.append((forward_share, episode.progress_m, episode.laps))
+        stats = self.agent.stats
+        row = {
+            'episode': self.episodes, 'total_steps': self.steps, 'n_step': episode.steps,
+            'reward': episode.reward, 'average_reward': self.average_reward,
+            'forward_share': forward_share, 'progress_m': episode.progress_m,
+            'laps': episode.laps, 'terminated': int(terminated), 'truncated': int(truncated),
+            'epsilon': self.agent.epsilon, 'loss': stats.last_loss,
+            'wall_time_s': self.wall_time_s,
+        }
+        self.episodes += 1
+        with self._csv_path.open('a', newline='') as handle:
+            csv.writer(handle).writerow([_csv_value(row[column]) for column in CSV_COLUMNS])
+        if self._writer is not None:
+            for name in ('reward', 'average_reward', 'n_step', 'forward_share', 'progress_m',
+                         'laps', 'epsilon', 'loss'):
+                if math.isfinite(row[name]):
+                    self._writer.add_scalar(f'episode/{name}', row[name], self.steps)
+            if math.isfinite(stats.mean_q):
+                self._writer.add_scalar('train/mean_q', stats.mean_q, self.steps)
+            self._writer.add_scalar('train/steps_per_s', self.progress().steps_per_s, self.steps)
+
+    @property
+    def average_reward(self) -> float:
+        """Return the mean reward of the last 100 episodes (NaN before the first)."""
+        return float(np.mean(self._rewards)) if self._rewards else math.nan
+
+    @property
+    def wall_time_s(self) -> float:
+        """Return the training wall time, including earlier runs of a resumed session."""
+        return self._wall_offset + self._clock() - self._started
+
+    def progress(self) -> Progress:
+        """Return steps, episodes, epsilon, mean reward, steps/s and ETA."""
+        now = self._clock()
+        if now - self._rate_samples[-1][0] >= 1.0:
+            self._rate_samples.append((now, self.steps))
+        then, steps_then = self._rate_samples[0]
+        rate = (self.steps - steps_then) / (now - then) if now > then else 0.0
+        remaining = max(self.config.total_steps - self.steps, 0)
+        eta = remaining / rate if rate > 0 else math.inf
+        return Progress(self.steps, self.config.total_steps, self.episodes, self.agent.epsilon,
+                        self.average_reward, rate, eta, self.agent.stats.last_loss)
+
+    @property
+    def health(self) -> Health:
+        """Return forward share and progress of recent episodes, and a warning if degenerate."""
+        if not self._recent:
+            return Health(0, math.nan, math.nan, math.nan, '')
+        shares, progress, laps = (np.array(column, dtype=float) for column in zip(*self._recent))
+        forward_share = float(np.mean(shares))
+        mean_progress = float(np.nanmean(progress)) if np.isfinite(progress).any() else math.nan
+        mean_laps = float(np.nanmean(laps)) if np.isfinite(laps).any() else math.nan
+        warning = ''
+        # Judge only a mostly greedy policy: random exploration is degenerate by nature.
+        if self.agent.epsilon <= 0.5 and len(self._recent) >= HEALTH_WINDOW // 2:
+            if forward_share < 0.2:
+                warning = (f'degenerate policy? only {forward_share:.0%} of actions drive '
+                           'forward (turning in place)')
+            elif math.isfinite(mean_progress) and abs(mean_progress) < 0.5:
+                warning = (f'degenerate policy? episodes progress only {mean_progress:.2f} m '
+                           'along the track')
+        return Health(len(self._recent), forward_share, mean_progress, mean_laps, warning)
+
+    def save(self) -> Path:
+        """Write ``last.pt`` atomically (and ``best.pt`` on a new best average reward)."""
+        payload = {
+            'config': self.config.to_ros_parameters(),
+            'actions': [[action.name, action.linear_x, action.angular_z]
+                        for action in self.actions],
+            'network': {'in_channels': self.config.frame_stack, 'n_actions': len(self.actions),
+                        'size': self.agent.online.size},
+            'agent': self.agent.get_state(include_replay=self.config.save_replay),
+            'session': {
+                'episodes': self.episodes,
+                'rewards': list(self._rewards),
+                'recent': [list(item) for item in self._recent],
+                'best_average': self._best_average,
+                'wall_time_s': self.wall_time_s,
+            },
+        }
+        path = save_checkpoint(self.run_dir / LAST_CHECKPOINT, payload)
+        if len(self._rewards) >= HEALTH_WINDOW and self.average_reward > self._best_average:
+            self._best_average = self.average_reward
+            payload['session']['best_average'] = self._best_average
+            save_checkpoint(self.run_dir / BEST_CHECKPOINT, payload)
+        return path
+
+    def _restore(self, path: Path) -> None:
+        payload = load_checkpoint(path)
+        check_compatible(payload, path, [action.name for action in self.actions],
+                         self.config.frame_stack)
+        saved = payload['config']
+        differing = [name for name, value in self.config.to_ros_parameters().items()
+                     if name not in RESUME_OVERRIDABLE and saved.get(name) != value]
+        if differing:
+            raise CheckpointError(
+                f'checkpoint {path} was trained with other settings: ' + ', '.join(
+                    f'{name}={saved.get(name)!r} (now {getattr(self.config, name)!r})'
+                    for name in differing) + "; resume with the run's own config "
+                '(load_run_config)')
+        try:
+            self.agent.set_state(payload['agent'])
+            session = payload['session']
+            self.episodes = int(session['episodes'])
+            self._rewards.extend(float(value) for value in session['rewards'])
+            self._recent.extend(tuple(item) for item in session['recent'])
+            self._best_average = float(session['best_average'])
+            self._wall_offset = float(session['wall_time_s'])
+        except (KeyError, TypeError, ValueError, RuntimeError) as error:
+            raise CheckpointError(f'checkpoint {path} cannot be resumed: {error}') from None
+
+    def _prepare_csv(self) -> None:
+        """Write the header, or on resume drop rows logged after the checkpoint."""
+        rows: list[list[str]] = []
+        if self._csv_path.exists() and self.episodes > 0:
+            with self._csv_path.open(newline='') as handle:
+                rows = list(csv.reader(handle))[1:self.episodes + 1]
+        with self._csv_path.open('w', newline='') as handle:
+            writer = csv.writer(handle)
+            writer.writerow(CSV_COLUMNS)
+            writer.writerows(rows)
+
+    def close(self) -> None:
+        """Stop the agent's learner and flush the logs (does not save: call ``save()``)."""
+        self.agent.close()
+        if self._writer is not None:
+            self._writer.close()
+
+
+def _csv_value(value: float | int) -> str:
+    if isinstance(value, float):
+        return '' if math.isnan(value) else f'{value:.6g}'
+    return str(value)

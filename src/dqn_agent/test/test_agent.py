@@ -1,0 +1,190 @@
+"""DqnAgent: the update moves Q toward its target, seeds repeat, state round trips."""
+
+import copy
+
+from dqn_agent.agent import DqnAgent, linear_epsilon, mirror_map_of
+from dqn_agent.config import DqnConfig
+import numpy as np
+import pytest
+import torch
+
+
+def small_config(**overrides) -> DqnConfig:
+    """Return a config that learns within a few hundred steps."""
+    values = {'replay_capacity': 2_000, 'learning_starts': 100, 'batch_size': 8,
+              'train_frequency': 4, 'target_update_interval': 10, 'epsilon_decay_steps': 500,
+              'learner': 'sync', 'mirror_augmentation': False}
+    values.update(overrides)
+    return DqnConfig(**values).validate()
+
+
+class ToyTask:
+    """A deterministic stand-in for the camera: frames and rewards from a seeded generator."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.t = 0
+
+    def frame(self) -> np.ndarray:
+        return self.rng.integers(0, 256, (84, 84), dtype=np.uint8)
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool]:
+        self.t += 1
+        return self.frame(), float(action == 1) - 0.5, self.t % 97 == 0, self.t % 53 == 0
+
+
+def run(agent: DqnAgent, task: ToyTask, steps: int) -> list[int]:
+    """Drive ``agent`` for ``steps`` steps; return every action it chose."""
+    actions = [agent.begin_episode(task.frame())]
+    while len(actions) < steps:
+        frame, reward, terminated, truncated = task.step(actions[-1])
+        action = agent.step(frame, reward, terminated, truncated)
+        actions.append(agent.begin_episode(task.frame()) if action is None else action)
+    return actions
+
+
+def test_same_seed_and_settings_give_the_same_first_1000_actions():
+    runs = []
+    for seed in (3, 3, 4):
+        config = small_config(seed=seed, learning_starts=600)
+        with DqnAgent(config, 3) as agent:
+            runs.append(run(agent, ToyTask(0), 1000))
+            assert agent.stats.updates > 90  # learning took part in those steps
+    assert runs[0] == runs[1]
+    assert runs[0] != runs[2]
+
+
+def test_epsilon_decays_linearly_then_stays():
+    config = small_config(epsilon_start=1.0, epsilon_end=0.1, epsilon_decay_steps=100)
+    assert linear_epsilon(config, 0) == 1.0
+    assert linear_epsilon(config, 50) == pytest.approx(0.55)
+    assert linear_epsilon(config, 100) == pytest.approx(0.1)
+    assert linear_epsilon(config, 10_000) == pytest.approx(0.1)
+
+
+def fill_terminal_transitions(agent: DqnAgent, count: int, reward: float) -> None:
+    """One-step episodes that end with ``reward``: the TD target is exactly ``reward``."""
+    rng = np.random.default_rng(1)
+    for _ in range(count):
+        agent.begin_episode(rng.integers(0, 256, (84, 84), dtype=np.uint8))
+        agent.step(rng.integers(0, 256, (84, 84), dtype=np.uint8), reward, True, False)
+
+
+@pytest.mark.parametrize('loss', ['mse_half', 'huber'])
+def test_updates_move_q_toward_a_fixed_target(loss):
+    config = small_config(loss=loss, learning_starts=10**6, batch_size=16,
+                          learning_rate=1e-3, n_step=1)
+    with DqnAgent(config, 3) as agent:
+        fill_terminal_transitions(agent, 20, reward=2.0)
+        batch = copy.deepcopy(agent.replay).sample(16)
+        states = torch.from_numpy(batch.states)
+        rows = torch.arange(16)
+        before = agent.online(states)[rows, batch.actions].detach()
+        for _ in range(100):
+            agent.update()
+        after = agent.online(states)[rows, batch.actions].detach()
+        assert (after - 2.0).abs().mean() < 0.2 * (before - 2.0).abs().mean()
+        assert agent.stats.updates == 100
+        assert agent.stats.last_loss < 0.05
+
+
+@pytest.mark.parametrize('double_dqn', [False, True])
+def test_first_update_uses_the_documented_target(double_dqn):
+    config = small_config(double_dqn=double_dqn, loss='mse_half', n_step=2, gamma=0.9,
+                          learning_starts=10**6, batch_size=32)
+    with DqnAgent(config, 3) as agent:
+        run(agent, ToyTask(5), 300)
+        learner = agent._learner
+        with torch.no_grad():
+            for parameter in learner.target.parameters():  # target != online
+                parameter.add_(0.01 * torch.randn_like(parameter))
+        batch = copy.deepcopy(agent.replay).sample(32)
+        online, target = copy.deepcopy(learner.net), copy.deepcopy(learner.target)
+        states, next_states = torch.from_numpy(batch.states), torch.from_numpy(batch.next_states)
+        with torch.no_grad():
+            q = online(states)[torch.arange(32), batch.actions]
+            if double_dqn:
+                chosen = online(next_states).argmax(1)
+            else:
+                chosen = target(next_states).argmax(1)
+            next_q = target(next_states)[torch.arange(32), chosen]
+            expected = 0.5 * ((torch.from_numpy(batch.returns)
+                               + torch.from_numpy(batch.discounts) * next_q - q) ** 2).mean()
+        agent.update()
+        assert agent.stats.last_loss == pytest.approx(float(expected), rel=1e-4)
+
+
+def test_target_network_copied_every_n_updates():
+    config = small_config(learning_starts=10**6, target_update_interval=3, n_step=1)
+    with DqnAgent(config, 3) as agent:
+        fill_terminal_transitions(agent, 20, reward=1.0)
+        learner = agent._learner
+        initial = copy.deepcopy(learner.target.state_dict())
+        for count in range(1, 7):
+            agent.update()
+            same = all(torch.equal(learner.target.state_dict()[name], initial[name])
+                       for name in initial)
+            assert same == (count < 3)
+            if count % 3 == 0:
+                for name, tensor in learner.net.state_dict().items():
+                    assert torch.equal(learner.target.state_dict()[name], tensor)
+
+
+def test_mirror_augmentation_flips_frames_and_swaps_left_and_right():
+    config = small_config(mirror_augmentation=True, learning_starts=10**6, n_step=1,
+                          batch_size=64)
+    assert mirror_map_of('paper') == [2, 1, 0]
+    with DqnAgent(config, 3) as agent:
+        run(agent, ToyTask(2), 300)
+        learner = agent._learner
+        batch = copy.deepcopy(agent.replay).sample(64)
+        rng_state = learner.mirror_rng.bit_generator.state
+        flips = np.random.default_rng()
+        flips.bit_generator.state = rng_state
+        flipped = flips.random(64) < 0.5
+        states, actions, _, next_states, _ = learner._tensors(batch)
+        assert 0 < flipped.sum() < 64
+        for row in range(64):
+            mirror = flipped[row]
+            want = batch.states[row, ..., ::-1] if mirror else batch.states[row]
+            assert np.array_equal(states[row].numpy(), want)
+            want_next = batch.next_states[row, ..., ::-1] if mirror else batch.next_states[row]
+            assert np.array_equal(next_states[row].numpy(), want_next)
+            assert int(actions[row]) == ([2, 1, 0][batch.actions[row]] if mirror
+                                         else batch.actions[row])
+
+
+def test_get_state_set_state_resumes_with_the_same_actions():
+    config = small_config(seed=11)
+    with DqnAgent(config, 3) as first:
+        task = ToyTask(9)
+        run(first, task, 400)
+        state = copy.deepcopy(first.get_state(include_replay=True))
+        task_copy = copy.deepcopy(task)
+        continued = run(first, task, 300)
+    with DqnAgent(small_config(seed=999), 3) as second:
+        second.set_state(state)
+        assert second.steps == state['steps'] and second.stats.updates == state['updates']
+        resumed = run(second, task_copy, 300)
+    assert continued == resumed
+
+
+def test_thread_learner_keeps_the_replay_ratio_and_publishes_weights():
+    config = small_config(learner='thread', learning_starts=50)
+    with DqnAgent(config, 3) as agent:
+        before = copy.deepcopy(agent.online.state_dict())
+        run(agent, ToyTask(4), 450)
+        state = agent.get_state()  # drains the learner
+        expected_updates = len(range(52, agent.steps + 1, 4))
+        assert state['updates'] == expected_updates
+        changed = any(not torch.equal(before[name], tensor)
+                      for name, tensor in agent.online.state_dict().items())
+        assert changed
+        for name, tensor in agent.online.state_dict().items():
+            assert torch.equal(tensor, state['online'][name])
+
+
+def test_step_without_an_episode_is_refused():
+    with DqnAgent(small_config(), 3) as agent:
+        with pytest.raises(RuntimeError, match='begin_episode'):
+            agent.step(np.zeros((84, 84), np.uint8), 0.0, False, False)

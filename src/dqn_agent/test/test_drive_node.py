@@ -1,0 +1,129 @@
+"""The drive node: parameters match drive.yaml, one greedy Twist per frame, clean errors."""
+
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+from builtin_interfaces.msg import Time
+from dqn_agent.config import DqnConfig
+from dqn_agent.drive_node import DqnDriveNode, NODE_NAME, PARAMETERS
+from dqn_agent.policy import GreedyPolicy
+from dqn_agent.training import TrainingSession
+from geometry_msgs.msg import Twist
+from line_camera.image_conversion import ndarray_to_image
+from line_camera.parameters import load_parameter_file, parameter_defaults
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header
+
+CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'drive.yaml'
+
+
+@pytest.fixture(scope='module')
+def checkpoint(tmp_path_factory) -> Path:
+    """Return the path of a real (untrained) checkpoint."""
+    run_dir = tmp_path_factory.mktemp('run')
+    session = TrainingSession(DqnConfig(replay_capacity=1_000, learner='sync', frame_stack=2),
+                              run_dir, tensorboard=False)
+    path = session.save()
+    session.close()
+    return path
+
+
+@pytest.fixture
+def context():
+    """Give the test its own rclpy context."""
+    ros_context = rclpy.Context()
+    rclpy.init(context=ros_context)
+    yield ros_context
+    rclpy.try_shutdown(context=ros_context)
+
+
+def test_yaml_equals_the_declared_defaults(context):
+    assert load_parameter_file(CONFIG, NODE_NAME) == parameter_defaults(PARAMETERS)
+    node = DqnDriveNode(context=context)
+    try:
+        for name, default in parameter_defaults(PARAMETERS).items():
+            assert node.get_parameter(name).value == default
+            assert node.describe_parameters([name])[0].description
+        assert node.get_name() == 'dqn_drive'
+        assert node.policy is None
+    finally:
+        node.destroy_node()
+
+
+def state_message(values: np.ndarray, seconds: int) -> Image:
+    """Return a mono8 84x84 state image stamped ``seconds``."""
+    return ndarray_to_image(values, 'mono8', Header(stamp=Time(sec=seconds), frame_id='camera'))
+
+
+def test_answers_each_frame_once_with_the_greedy_command(context, checkpoint):
+    node = DqnDriveNode(context=context, parameter_overrides=[
+        rclpy.parameter.Parameter('checkpoint', value=str(checkpoint))])
+    helper = rclpy.create_node('drive_test_helper', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(helper)
+    commands = []
+    helper.create_subscription(Twist, '/cmd_vel', commands.append, 10)
+    publisher = helper.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
+    reference = GreedyPolicy.from_checkpoint(checkpoint)
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (84, 84), dtype=np.uint8) for _ in range(3)]
+    try:
+        wait_until(executor, lambda: publisher.get_subscription_count() > 0
+                   and helper.count_publishers('/cmd_vel') > 0)
+        expected = []
+        for second, frame in enumerate(frames, start=1):
+            expected.append(reference.command(frame))
+            publisher.publish(state_message(frame, second))
+            publisher.publish(state_message(frame, second))  # same stamp: no second answer
+            wait_until(executor, lambda: len(commands) >= second)
+        # a frame of another size is skipped, not fatal
+        publisher.publish(ndarray_to_image(np.zeros((10, 12), np.uint8), 'mono8',
+                                           Header(stamp=Time(sec=9))))
+        spin_for(executor, 0.3)
+        assert [(twist.linear.x, twist.angular.z) for twist in commands] == expected
+        node.stop()
+        wait_until(executor, lambda: len(commands) == len(frames) + 1)
+        assert (commands[-1].linear.x, commands[-1].angular.z) == (0.0, 0.0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        helper.destroy_node()
+
+
+def wait_until(executor, condition, timeout: float = 10.0) -> None:
+    """Spin ``executor`` until ``condition()`` or fail after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, 'timed out'
+        executor.spin_once(timeout_sec=0.05)
+
+
+def spin_for(executor, seconds: float) -> None:
+    """Spin ``executor`` for ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+
+
+@pytest.mark.parametrize('content, message', [
+    (None, 'does not exist'),
+    (b'not a checkpoint at all', 'cannot be read'),
+])
+def test_missing_or_corrupt_checkpoint_exits_1_with_a_clear_message(tmp_path, content, message):
+    path = tmp_path / 'last.pt'
+    if content is not None:
+        path.write_bytes(content)
+    result = subprocess.run(
+        [sys.executable, '-m', 'dqn_agent.drive_node', '--ros-args', '-p',
+         f'checkpoint:={path}'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    assert message in result.stderr
+    assert 'Traceback' not in result.stderr

@@ -1,0 +1,61 @@
+"""In-process training on the real simulator: runs, checkpoints, resumes, repeats by seed."""
+
+import csv
+import subprocess
+import sys
+
+from dqn_agent.config import DqnConfig
+from dqn_agent.inprocess import main, train_in_process
+from dqn_agent.policy import make_controller
+from fwmr_sim.task import LineFollowingTask
+from fwmr_sim.track import resolve_track
+
+
+def quick_config(**overrides) -> DqnConfig:
+    """Return a config that trains a few hundred steps quickly and repeatably."""
+    values = {'total_steps': 600, 'learning_starts': 300, 'replay_capacity': 2_000,
+              'epsilon_decay_steps': 500, 'learner': 'sync', 'max_episode_steps': 200,
+              'train_tracks': ['default', 'reversed:default'], 'checkpoint_interval': 250}
+    values.update(overrides)
+    return DqnConfig(**values)
+
+
+def rows(run_dir) -> list[dict]:
+    """Return the episodes.csv rows without the wall time (which never repeats)."""
+    with open(run_dir / 'episodes.csv', newline='') as handle:
+        result = list(csv.DictReader(handle))
+    for row in result:
+        del row['wall_time_s']
+    return result
+
+
+def test_same_seed_same_training_steps_and_resume(tmp_path):
+    first = train_in_process(quick_config(seed=4), tmp_path / 'a', report=None)
+    second = train_in_process(quick_config(seed=4), tmp_path / 'b', report=None)
+    assert first.steps == second.steps == 600
+    assert rows(tmp_path / 'a') == rows(tmp_path / 'b')
+    assert len(rows(tmp_path / 'a')) >= 2
+    assert (tmp_path / 'a' / 'last.pt').is_file()
+    resumed = train_in_process(quick_config(seed=4, total_steps=700), tmp_path / 'a',
+                               resume=True, report=None)
+    assert resumed.steps == 700
+    assert int(rows(tmp_path / 'a')[-1]['total_steps']) == 700
+    controller = make_controller(checkpoint=str(tmp_path / 'a' / 'last.pt'))
+    with LineFollowingTask(resolve_track('default')) as task:
+        observation = task.reset(seed=0)
+        controller.reset()
+        linear_x, angular_z = controller.act(observation)
+    assert (linear_x, angular_z) in {(0.0, 0.5), (0.2, 0.0), (0.0, -0.5)}
+
+
+def test_command_line_help_and_bad_arguments(tmp_path, capsys):
+    result = subprocess.run([sys.executable, '-m', 'dqn_agent.inprocess', '--help'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and '--time-limit' in result.stdout
+    assert main(['--run-dir', str(tmp_path / 'x'), '--set', 'gamma=2']) == 2
+    assert 'gamma=2' in capsys.readouterr().err
+    assert main(['--run-dir', str(tmp_path / 'y'), '--set', 'train_tracks=[nowhere]',
+                 '--steps', '10']) == 2
+    assert 'unknown track' in capsys.readouterr().err
+    assert main(['--run-dir', str(tmp_path / 'z'), '--resume']) == 2
+    assert 'does not exist' in capsys.readouterr().err

@@ -1,0 +1,38 @@
+"""QNetwork: the paper's layer sizes, output shape and uint8 scaling."""
+
+from dqn_agent.network import QNetwork
+import torch
+
+
+def paper_parameter_count(in_channels: int, n_actions: int) -> int:
+    """Count the parameters of the paper's layers by hand (weights + biases)."""
+    conv1 = 32 * in_channels * 8 * 8 + 32
+    conv2 = 64 * 32 * 4 * 4 + 64
+    conv3 = 64 * 64 * 3 * 3 + 64
+    # 84 -> (84 - 8) / 4 + 1 = 20 -> (20 - 4) / 2 + 1 = 9 -> 9 - 3 + 1 = 7
+    dense = 64 * 7 * 7 * 128 + 128
+    output = 128 * n_actions + n_actions
+    return conv1 + conv2 + conv3 + dense + output
+
+
+def test_output_shape_for_one_paper_state():
+    network = QNetwork(1, 3)
+    q_values = network(torch.zeros(1, 1, 84, 84, dtype=torch.uint8))
+    assert q_values.shape == (1, 3)
+
+
+def test_parameter_count_matches_the_paper_layers():
+    for in_channels, n_actions in ((1, 3), (4, 5)):
+        network = QNetwork(in_channels, n_actions)
+        count = sum(parameter.numel() for parameter in network.parameters())
+        assert count == paper_parameter_count(in_channels, n_actions)
+    assert paper_parameter_count(1, 3) == 473_763
+
+
+def test_uint8_input_is_scaled_to_unit_range_inside():
+    torch.manual_seed(0)
+    network = QNetwork(2, 3)
+    frames = torch.randint(0, 256, (5, 2, 84, 84), dtype=torch.uint8)
+    expected = network.head(network.features(frames.float() / 255.0))
+    assert torch.allclose(network(frames), expected)
+    assert network(frames).shape == (5, 3)

@@ -1,0 +1,154 @@
+"""Replay ring: shapes, stacks that never cross episodes, n-step targets, determinism."""
+
+import io
+
+from dqn_agent.replay import FrameStack, ReplayBuffer
+import numpy as np
+import pytest
+import torch
+
+
+def frame(value: int, shape=(84, 84)) -> np.ndarray:
+    """Return a frame whose every pixel is ``value`` (encodes where it came from)."""
+    return np.full(shape, value, dtype=np.uint8)
+
+
+def fill(replay: ReplayBuffer, episodes: list[list[float]], ends: list[str],
+         shape=(84, 84)) -> None:
+    """Store episodes of the given rewards; frame value = 10 * episode + step (mod 256)."""
+    for number, (rewards, end) in enumerate(zip(episodes, ends)):
+        replay.start_episode(frame(10 * number % 256, shape))
+        for step, reward in enumerate(rewards, start=1):
+            last = step == len(rewards)
+            replay.append(step % 3, reward, frame((10 * number + step) % 256, shape),
+                          terminated=last and end == 'terminated',
+                          truncated=last and end == 'truncated')
+
+
+def test_sample_shapes_and_dtypes():
+    replay = ReplayBuffer(500, frame_stack=4, n_step=3, seed=0)
+    fill(replay, [[1.0] * 30, [0.5] * 40], ['terminated', 'truncated'])
+    batch = replay.sample(32)
+    assert batch.states.shape == (32, 4, 84, 84) and batch.states.dtype == np.uint8
+    assert batch.next_states.shape == (32, 4, 84, 84) and batch.next_states.dtype == np.uint8
+    assert batch.actions.shape == (32,) and batch.actions.dtype == np.int64
+    assert batch.returns.dtype == np.float32 and batch.discounts.dtype == np.float32
+    # 72 frames stored for 70 transitions: every frame once, no obs/next_obs copies
+    assert len(replay) == 72 and replay.transitions == 70
+
+
+def test_stacks_never_cross_episode_starts():
+    replay = ReplayBuffer(1000, frame_shape=(2, 2), frame_stack=4, n_step=2, seed=3)
+    fill(replay, [[1.0] * 5, [1.0] * 2, [1.0] * 7, [1.0] * 6],
+         ['terminated', 'truncated', 'terminated', 'truncated'], shape=(2, 2))
+    for _ in range(20):
+        batch = replay.sample(16)
+        for stack in np.concatenate([batch.states, batch.next_states]):
+            values = stack[:, 0, 0].astype(int)
+            episodes = values // 10
+            assert (episodes == episodes[0]).all(), values
+            steps = values % 10
+            # repeated first frame, then consecutive steps: never decreasing, +1 at most
+            assert (np.diff(steps) >= 0).all() and (np.diff(steps) <= 1).all(), values
+            repeated = steps[steps == steps[0]]
+            assert len(repeated) == 1 or steps[0] == 0, values
+
+
+def test_n_step_returns_cut_at_terminated_and_truncated_ends():
+    gamma = 0.5
+    for end, bootstrap in (('terminated', 0.0), ('truncated', 1.0)):
+        replay = ReplayBuffer(100, frame_shape=(1, 1), frame_stack=1, n_step=3, gamma=gamma,
+                              seed=0)
+        fill(replay, [[1.0, 2.0, 3.0, 4.0]], [end], shape=(1, 1))
+        replay.start_episode(frame(200, (1, 1)))  # a pending frame, never a sample
+        seen = {}
+        while len(seen) < 4:
+            batch = replay.sample(1)
+            seen[int(batch.states[0, 0, 0, 0])] = (float(batch.returns[0]),
+                                                   float(batch.discounts[0]),
+                                                   int(batch.next_states[0, 0, 0, 0]))
+        # hand-computed: R_t = r_t + g r_t+1 + g^2 r_t+2, cut at the episode end
+        assert seen[0] == (1 + 0.5 * 2 + 0.25 * 3, 0.125, 3)
+        assert seen[1] == (2 + 0.5 * 3 + 0.25 * 4, 0.125 * bootstrap, 4)
+        assert seen[2] == (3 + 0.5 * 4, 0.25 * bootstrap, 4)
+        assert seen[3] == (4.0, 0.5 * bootstrap, 4)
+        assert 200 not in seen
+
+
+def test_one_step_targets_terminated_versus_truncated():
+    replay = ReplayBuffer(100, frame_shape=(1, 1), n_step=1, gamma=0.9, seed=0)
+    fill(replay, [[5.0], [7.0]], ['terminated', 'truncated'], shape=(1, 1))
+    targets = {}
+    while len(targets) < 2:
+        batch = replay.sample(1)
+        targets[int(batch.states[0, 0, 0, 0])] = (float(batch.returns[0]),
+                                                  float(batch.discounts[0]))
+    assert targets[0] == (5.0, 0.0)
+    assert targets[10] == (7.0, pytest.approx(0.9))
+
+
+def test_transitions_still_running_are_not_sampled_until_complete():
+    replay = ReplayBuffer(100, frame_shape=(1, 1), n_step=3, seed=0)
+    replay.start_episode(frame(0, (1, 1)))
+    for step in range(1, 6):
+        replay.append(0, 1.0, frame(step, (1, 1)), False, False)
+    starts = {int(replay.sample(1).states[0, 0, 0, 0]) for _ in range(100)}
+    assert starts == {0, 1, 2}  # 3 and 4 still wait for their third reward
+
+
+def test_ring_overwrites_oldest_and_never_samples_a_broken_stack():
+    replay = ReplayBuffer(25, frame_shape=(2, 2), frame_stack=3, n_step=1, seed=1)
+    fill(replay, [[1.0] * 9] * 6, ['terminated'] * 6, shape=(2, 2))
+    assert len(replay) == 25
+    for _ in range(50):
+        batch = replay.sample(8)
+        for stack in batch.states:
+            values = stack[:, 0, 0].astype(int)
+            assert (values // 10 == values[0] // 10).all()
+            assert values[0] // 10 >= 3  # episodes 0-2 are overwritten (10 frames each)
+
+
+def test_same_seed_same_samples_different_seed_different():
+    batches = []
+    for seed in (7, 7, 8):
+        replay = ReplayBuffer(300, frame_stack=2, n_step=3, seed=seed)
+        fill(replay, [[float(i) for i in range(50)], [1.0] * 60], ['truncated', 'terminated'])
+        batches.append(replay.sample(32))
+    assert np.array_equal(batches[0].states, batches[1].states)
+    assert np.array_equal(batches[0].returns, batches[1].returns)
+    assert not np.array_equal(batches[0].actions, batches[2].actions) or not np.array_equal(
+        batches[0].states, batches[2].states)
+
+
+def test_state_dict_round_trip_through_weights_only_load():
+    replay = ReplayBuffer(40, frame_shape=(3, 3), frame_stack=2, n_step=2, seed=5)
+    fill(replay, [[1.0] * 15, [2.0] * 20], ['terminated', 'truncated'], shape=(3, 3))
+    buffer = io.BytesIO()
+    torch.save(replay.state_dict(), buffer)
+    buffer.seek(0)
+    restored = ReplayBuffer(40, frame_shape=(3, 3), frame_stack=2, n_step=2, seed=99)
+    restored.load_state_dict(torch.load(buffer, weights_only=True))
+    first, second = replay.sample(10), restored.sample(10)
+    for name in ('states', 'actions', 'returns', 'next_states', 'discounts'):
+        assert np.array_equal(getattr(first, name), getattr(second, name))
+    with pytest.raises(ValueError, match='does not fit'):
+        ReplayBuffer(50, frame_shape=(3, 3)).load_state_dict(replay.state_dict())
+
+
+def test_bad_use_is_refused():
+    replay = ReplayBuffer(50, frame_shape=(2, 2), n_step=1)
+    with pytest.raises(RuntimeError, match='start_episode'):
+        replay.append(0, 0.0, frame(1, (2, 2)), False, False)
+    with pytest.raises(ValueError, match='uint8'):
+        replay.start_episode(np.zeros((3, 3), dtype=np.uint8))
+    replay.start_episode(frame(0, (2, 2)))
+    with pytest.raises(RuntimeError, match='transitions stored'):
+        replay.sample(4)
+
+
+def test_frame_stack_repeats_the_first_frame_like_the_replay():
+    stack = FrameStack(3)
+    assert stack.reset(frame(1, (1, 1)))[:, 0, 0].tolist() == [1, 1, 1]
+    assert stack.push(frame(2, (1, 1)))[:, 0, 0].tolist() == [1, 1, 2]
+    assert stack.push(frame(3, (1, 1)))[:, 0, 0].tolist() == [1, 2, 3]
+    assert stack.push(frame(4, (1, 1)))[:, 0, 0].tolist() == [2, 3, 4]

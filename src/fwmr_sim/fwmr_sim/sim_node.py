@@ -1,0 +1,242 @@
+"""
+Node ``fwmr_sim``: the simulated four-wheel robot and its camera, in lockstep or real time.
+
+Subscribes ``/cmd_vel`` (``geometry_msgs/Twist``; ``linear.x`` and ``angular.z`` are used).
+Publishes, all stamped with the simulation time, in this order: ``/clock``, ``/odom`` (true pose,
+``odom`` -> ``base_link``), ``/ground_truth/track_error`` (``PointStamped``: x cross-track m,
+y progress m, z laps), ``/camera/camera_info`` and ``/camera/image_raw`` (rgb8, sensor QoS,
+``camera_optical_frame``). Service ``~/reset`` (``std_srvs/Trigger``) starts a new episode and
+answers after its first frame is out.
+
+* ``mode: lockstep`` (training): every ``/cmd_vel`` advances exactly one control period and
+  publishes the new frame. With no command for ``lockstep_republish_period`` s the last frame
+  and its messages go out again with the SAME stamp, so a lost best-effort frame never stalls
+  the loop (a controller answers each stamp at most once).
+* ``mode: realtime`` (watching, driving): a wall-clock timer steps every ``control_period`` s
+  with the latest command; a command older than ``cmd_timeout`` s stops the robot.
+
+A NaN or infinite command is replaced by zero velocity with a (throttled) warning; finite
+commands are clipped to the speed limits. Run the other nodes with ``use_sim_time:=true``.
+"""
+
+from dataclasses import fields
+import math
+import sys
+import time
+from typing import Dict, Tuple
+
+from builtin_interfaces.msg import Time
+from fwmr_sim.simulation import FwmrSimulation, SimConfig
+from fwmr_sim.track import BUILTIN_TRACKS, resolve_track
+from geometry_msgs.msg import PointStamped, Twist
+from line_camera.image_conversion import ndarray_to_image
+from line_camera.node_runner import run_node
+from line_camera.parameters import declare_parameters
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+NODE_NAME = 'fwmr_sim'
+CAMERA_FRAME = 'camera_optical_frame'
+ODOM_FRAME = 'odom'
+BASE_FRAME = 'base_link'
+TRACK_FRAME = 'track'
+MODES = ('lockstep', 'realtime')
+RESET_POSES = ('start', 'random')
+# Reliable with room for bursts: every lockstep command and every step's messages count.
+STEP_QOS = QoSProfile(depth=10)
+WARNING_THROTTLE_S = 5.0
+
+
+def _sim_parameters() -> Dict[str, tuple]:
+    """Return the parameter table of every ``SimConfig`` field (same names and defaults)."""
+    table = {}
+    for item in fields(SimConfig):
+        description = item.metadata['description']
+        if item.metadata['choices']:
+            description += ' (one of: ' + ', '.join(item.metadata['choices']) + ')'
+        table[item.name] = (item.default, description, item.metadata['range'])
+    return table
+
+
+# name: (default, description, (low, high) or None)
+PARAMETERS = {
+    'track': ('default', 'track: a built-in name (' + ', '.join(BUILTIN_TRACKS) + '), seed:N '
+              '(procedural) or a map_server-style track YAML path; prefix reversed: to drive '
+              'it the other way', None),
+    'mode': ('lockstep', "'lockstep': each /cmd_vel advances one control period; 'realtime': "
+             'a wall-clock timer steps with the latest command', None),
+    'reset_pose': ('start', "where episodes start: 'start' (the track's start pose) or "
+                   "'random' (a seeded random pose on the line)", None),
+    'cmd_timeout': (0.5, 'realtime: a command older than this (s, wall clock) stops the robot',
+                    (0.01, 60.0)),
+    'lockstep_republish_period': (
+        0.5, 'lockstep: with no command for this long (s, wall clock) the last frame and its '
+        'messages are published again with the same stamp', (0.05, 60.0)),
+    **_sim_parameters(),
+}
+
+
+def stamp_of(seconds: float) -> Time:
+    """Return a ``builtin_interfaces/Time`` for a non-negative time in seconds."""
+    nanoseconds = int(round(seconds * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+class FwmrSimNode(Node):
+    """The simulated robot: /cmd_vel in; camera, odometry, ground truth and /clock out."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_parameters(self, PARAMETERS)
+        for name, choices in (('mode', MODES), ('reset_pose', RESET_POSES)):
+            if values[name] not in choices:
+                raise ValueError(f'parameter {name} = {values[name]!r}; expected one of '
+                                 f'{", ".join(choices)}')
+        self.mode = values['mode']
+        self.reset_pose = values['reset_pose']
+        self._cmd_timeout = values['cmd_timeout']
+        self._republish_period = values['lockstep_republish_period']
+        config = SimConfig(**{item.name: values[item.name] for item in fields(SimConfig)})
+        track = resolve_track(values['track'])
+        self.sim = FwmrSimulation(track, config)
+        self.episode = 0
+        self._last_messages = ()
+        self._last_publish = -math.inf
+        self._latest_command: Tuple[float, float] = (0.0, 0.0)
+        self._latest_command_time = -math.inf
+
+        self._publishers = [
+            self.create_publisher(ClockMsg, '/clock', STEP_QOS),
+            self.create_publisher(Odometry, '/odom', STEP_QOS),
+            self.create_publisher(PointStamped, '/ground_truth/track_error', STEP_QOS),
+            self.create_publisher(CameraInfo, '/camera/camera_info', qos_profile_sensor_data),
+            self.create_publisher(Image, '/camera/image_raw', qos_profile_sensor_data),
+        ]
+        self._camera_info = self._make_camera_info()
+        self.create_subscription(Twist, '/cmd_vel', self._on_cmd_vel, STEP_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        # Wall-clock timers: the node is the clock, so they must not wait on sim time.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.mode == 'lockstep':
+            self.create_timer(self._republish_period / 4.0, self._on_republish_timer,
+                              clock=steady)
+        else:
+            self.create_timer(config.control_period, self._on_realtime_timer, clock=steady)
+        self.start_episode()
+        self.get_logger().info(
+            f'{self.mode} on track {track.name!r} ({track.length:.2f} m), renderer '
+            f'{config.renderer}, {config.image_width}x{config.image_height}, control period '
+            f'{config.control_period} s')
+
+    def start_episode(self) -> str:
+        """Reset the simulation per ``reset_pose``, publish the first frame; describe it."""
+        self.sim.reset(random_start=self.reset_pose == 'random')
+        self.episode += 1
+        self._latest_command = (0.0, 0.0)
+        self._latest_command_time = -math.inf
+        self._publish_step()
+        x, y, yaw = self.sim.pose
+        return (f'episode {self.episode} at the {self.reset_pose} pose x={x:.3f} m '
+                f'y={y:.3f} m yaw={yaw:.3f} rad')
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        response.message = self.start_episode()
+        response.success = True
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        if self.mode == 'lockstep':
+            self._step(msg.linear.x, msg.angular.z)
+        else:
+            self._latest_command = (msg.linear.x, msg.angular.z)
+            self._latest_command_time = time.monotonic()
+
+    def _on_realtime_timer(self) -> None:
+        if time.monotonic() - self._latest_command_time > self._cmd_timeout:
+            self._step(0.0, 0.0)
+        else:
+            self._step(*self._latest_command)
+
+    def _on_republish_timer(self) -> None:
+        if time.monotonic() - self._last_publish >= self._republish_period:
+            self._publish_again()
+
+    def _step(self, linear_x: float, angular_z: float) -> None:
+        try:
+            self.sim.step(linear_x, angular_z)
+        except ValueError as error:
+            self.get_logger().warning(f'{error}: driving with zero velocity instead',
+                                      throttle_duration_sec=WARNING_THROTTLE_S)
+            self.sim.step(0.0, 0.0)
+        self._publish_step()
+
+    def _publish_step(self) -> None:
+        """Publish the current step's messages, all stamped with the sim time."""
+        stamp = stamp_of(self.sim.sim_time)
+        frame = self.sim.render()
+        state = self.sim.body_state()
+        truth = self.sim.ground_truth()
+
+        odometry = Odometry()
+        odometry.header = Header(stamp=stamp, frame_id=ODOM_FRAME)
+        odometry.child_frame_id = BASE_FRAME
+        pose = odometry.pose.pose
+        pose.position.x, pose.position.y, pose.position.z = (float(v) for v in state.position)
+        (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+         pose.orientation.w) = state.quaternion
+        twist = odometry.twist.twist
+        twist.linear.x, twist.linear.y, twist.linear.z = (
+            float(v) for v in state.linear_velocity)
+        twist.angular.x, twist.angular.y, twist.angular.z = (
+            float(v) for v in state.angular_velocity)
+
+        ground_truth = PointStamped(header=Header(stamp=stamp, frame_id=TRACK_FRAME))
+        ground_truth.point.x = truth.cross_track_m
+        ground_truth.point.y = truth.progress_m
+        ground_truth.point.z = float(truth.laps)
+
+        camera_header = Header(stamp=stamp, frame_id=CAMERA_FRAME)
+        self._camera_info.header = camera_header
+        self._last_messages = (ClockMsg(clock=stamp), odometry, ground_truth, self._camera_info,
+                               ndarray_to_image(frame, 'rgb8', camera_header))
+        self._publish_again()
+
+    def _publish_again(self) -> None:
+        for publisher, msg in zip(self._publishers, self._last_messages):
+            publisher.publish(msg)
+        self._last_publish = time.monotonic()
+
+    def _make_camera_info(self) -> CameraInfo:
+        camera = self.sim.camera
+        k = camera.intrinsics
+        info = CameraInfo(width=camera.width, height=camera.height,
+                          distortion_model='plumb_bob')
+        info.d = [0.0] * 5
+        info.k = [float(v) for v in k.flatten()]
+        info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+        info.p = [k[0, 0], 0.0, k[0, 2], 0.0, 0.0, k[1, 1], k[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0]
+        return info
+
+    def destroy_node(self) -> None:
+        """Close the simulation with the node."""
+        sim = getattr(self, 'sim', None)
+        if sim is not None:
+            sim.close()
+            self.sim = None
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Run the simulator node until Ctrl-C; exit 1 with one error line on a bad setting."""
+    return run_node(NODE_NAME, FwmrSimNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,293 @@
+"""
+The simulator core: the four-wheel robot with its camera on a track, in PyBullet, without ROS.
+
+One :class:`FwmrSimulation` owns one PyBullet physics server (``BulletClient`` in DIRECT mode,
+never the module-global client), so any number of simulations run side by side in a process.
+A control step advances exactly ``control_period`` seconds of physics in equal substeps; the
+default 50 Hz physics rate (5 substeps of 20 ms) is the lowest rate at which the robot's motion
+stays within 3 % of the commanded Twist (``benchmarks/sim_benchmark.py`` sweeps it).
+Everything that is random (the start pose, the floor's appearance) comes from one
+``numpy.random.Generator`` per instance, seeded by ``SimConfig.seed`` or ``reset(seed=...)``;
+same seed and same commands give a bit-identical trajectory.
+"""
+
+from dataclasses import dataclass, field, fields
+import math
+import tempfile
+from typing import Optional, Tuple
+
+from fwmr_sim import robot
+from fwmr_sim.quiet_pybullet import pybullet
+from fwmr_sim.rendering import (CameraModel, CameraPose, floor_visual_shape, FloorTexture,
+                                make_renderer, RENDERERS)
+from fwmr_sim.track import randomize_floor, Track
+import numpy as np
+from pybullet_utils.bullet_client import BulletClient
+
+GRAVITY = 9.81
+# Seconds the robot settles on its wheels when the world is built, before the rest state is saved.
+SETTLE_TIME = 0.5
+# The top image row must look at least this far below the horizon.
+MIN_TOP_ROW_DEPRESSION = math.radians(2.0)
+# Floor and line grey levels: light floor, black tape, room for a brighter randomized floor.
+FLOOR_GREY = 230
+LINE_GREY = 25
+# The floor raster extends this far beyond the line: more than the camera sees from the line.
+FLOOR_MARGIN = 0.75
+
+
+def _parameter(default, description: str, low=None, high=None, choices=None):
+    """Declare a config field with what a ROS parameter descriptor needs."""
+    return field(default=default, metadata={
+        'description': description, 'range': None if low is None else (low, high),
+        'choices': choices})
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """
+    Every setting of the simulator (1:1 with the ``fwmr_sim`` node's parameters).
+
+    Field metadata holds each setting's description and valid range, from which the node
+    declares its parameters; construction raises ``ValueError`` for a value out of range.
+    """
+
+    control_period: float = _parameter(
+        0.1, 'simulated seconds advanced by one control step (one /cmd_vel in lockstep)',
+        0.01, 1.0)
+    physics_rate: float = _parameter(
+        50.0, 'physics rate in Hz; a control step takes round(control_period * physics_rate) '
+        'equal substeps', 20.0, 1000.0)
+    max_linear_speed: float = _parameter(
+        0.5, 'commands are clipped to +- this forward speed (m/s)', 0.0, 2.0)
+    max_angular_speed: float = _parameter(
+        2.0, 'commands are clipped to +- this turn rate (rad/s)', 0.0, 10.0)
+    renderer: str = _parameter(
+        'fast', "camera renderer: 'fast' (exact floor homography, ~0.15 ms) or 'tiny' "
+        '(PyBullet TinyRenderer, ~45 ms)', choices=RENDERERS)
+    image_width: int = _parameter(480, 'camera image width in pixels', 16, 1920)
+    image_height: int = _parameter(360, 'camera image height in pixels', 16, 1440)
+    camera_forward: float = _parameter(
+        0.10, 'camera optical centre ahead of base_link (m)', 0.08, 0.5)
+    camera_height: float = _parameter(
+        0.20, 'camera optical centre above the floor (m)', 0.05, 1.0)
+    camera_tilt: float = _parameter(
+        0.96, 'camera pitch below the horizon (rad)', 0.1, 1.5708)
+    camera_vertical_fov: float = _parameter(
+        0.96, 'camera vertical field of view (rad); square pixels', 0.1, 2.5)
+    floor_resolution: float = _parameter(
+        0.002, 'metres per pixel of the floor raster the camera sees', 0.0005, 0.02)
+    randomize_floor: bool = _parameter(
+        False, "give the floor a new random appearance (brightness, noise, line shade) at "
+        "every reset; renderer 'fast' only")
+    seed: int = _parameter(
+        0, 'seed of the random start poses and floor appearances', 0, 2**31 - 1)
+    start_lateral_noise: float = _parameter(
+        0.02, 'a random start lies up to this far (m) beside the centreline', 0.0, 0.2)
+    start_yaw_noise: float = _parameter(
+        0.15, "a random start's heading is up to this far (rad) off the line's", 0.0, 1.0)
+
+    def __post_init__(self):
+        """Reject out-of-range settings, impossible combinations, a camera seeing the horizon."""
+        for item in fields(self):
+            value = getattr(self, item.name)
+            limits, choices = item.metadata['range'], item.metadata['choices']
+            if limits is not None and not limits[0] <= value <= limits[1]:
+                raise ValueError(f'{item.name} = {value} is outside [{limits[0]}, {limits[1]}]')
+            if choices is not None and value not in choices:
+                raise ValueError(f'{item.name} = {value!r}; expected one of {", ".join(choices)}')
+        if self.randomize_floor and self.renderer != 'fast':
+            raise ValueError("randomize_floor needs renderer 'fast': PyBullet's TinyRenderer "
+                             'keeps drawing the first texture it was given')
+        if self.camera_tilt - self.camera_vertical_fov / 2.0 < MIN_TOP_ROW_DEPRESSION:
+            raise ValueError(
+                f'camera_tilt {self.camera_tilt:.3f} rad with camera_vertical_fov '
+                f'{self.camera_vertical_fov:.3f} rad would see the horizon: keep '
+                f'camera_tilt - camera_vertical_fov / 2 >= {MIN_TOP_ROW_DEPRESSION:.3f} rad')
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return max(1, round(self.control_period * self.physics_rate))
+
+    def camera_model(self) -> CameraModel:
+        """Return the camera these settings describe."""
+        return CameraModel(
+            width=self.image_width, height=self.image_height,
+            vertical_fov=self.camera_vertical_fov, forward=self.camera_forward,
+            mount_height=self.camera_height - robot.WHEEL_RADIUS, tilt=self.camera_tilt)
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """
+    How the robot is doing, measured in the world rather than in the image.
+
+    ``cross_track_m``: signed distance (m) of the camera footprint centre (where the optical axis
+    meets the floor) to the centreline, positive when that point is left of the line as the
+    robot heads, i.e. when the line lies to the robot's right: the sign of ``/line_error``
+    (``Track.cross_track_error`` with the robot's yaw);
+    ``progress_m``: arc length travelled along the track since the reset (of the base_link
+    position's nearest centreline point), negative backwards, continuous across the loop's
+    seam; ``laps``: full laps completed (0 while progress is below one track length);
+    ``lap_fraction``: progress in track lengths (1.25 = a lap and a quarter).
+    """
+
+    cross_track_m: float
+    progress_m: float
+    laps: int
+    lap_fraction: float
+
+
+class FwmrSimulation:
+    """
+    One simulated robot on one track.
+
+    ``reset()`` starts an episode, ``step(linear_x, angular_z)`` advances one control period,
+    ``render()`` returns the camera image, ``ground_truth()`` the true tracking error and
+    progress. Use as a context manager or call ``close()``.
+    """
+
+    def __init__(self, track: Track, config: Optional[SimConfig] = None):
+        self.track = track
+        self.config = config or SimConfig()
+        self.camera = self.config.camera_model()
+        self._work_dir = tempfile.TemporaryDirectory(prefix='fwmr_sim_')
+        self._client = BulletClient(connection_mode=pybullet.DIRECT)
+        try:
+            self._build_world()
+        except BaseException:
+            self.close()
+            raise
+        self._rng = np.random.default_rng(self.config.seed)
+        self.reset()
+
+    def _build_world(self) -> None:
+        client = self._client
+        config = self.config
+        client.setPhysicsEngineParameter(
+            fixedTimeStep=config.control_period / config.substeps, enableConeFriction=0,
+            deterministicOverlappingPairs=1)
+        client.setGravity(0.0, 0.0, -GRAVITY)
+        image, origin = self.track.rasterize(config.floor_resolution, FLOOR_MARGIN, FLOOR_GREY,
+                                             LINE_GREY, antialias=True)
+        self.floor = FloorTexture(image, tuple(origin), config.floor_resolution)
+        self._line_mask = image < (FLOOR_GREY + LINE_GREY) // 2
+        floor_body = client.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=client.createCollisionShape(pybullet.GEOM_PLANE),
+            baseVisualShapeIndex=floor_visual_shape(client, self.floor, self._work_dir.name))
+        client.changeDynamics(floor_body, -1, lateralFriction=robot.FLOOR_FRICTION)
+        self._robot = robot.SkidSteerRobot(client)
+        self._renderer = make_renderer(config.renderer, client, self.camera, self.floor,
+                                       floor_body, self._work_dir.name)
+        for _ in range(round(SETTLE_TIME * config.physics_rate)):
+            client.stepSimulation()
+        self._rest_state = client.saveState()
+
+    def reset(self, seed: Optional[int] = None, random_start: bool = False,
+              pose: Optional[Tuple[float, float, float]] = None) -> None:
+        """
+        Start a new episode at ``track.start``, at a random pose on the line, or at ``pose``.
+
+        ``seed`` re-seeds this instance's generator first (otherwise it continues). A random
+        start takes a uniform arc length on the track, then a lateral offset and a heading error
+        uniform within ``start_lateral_noise`` and ``start_yaw_noise``. ``pose`` (x, y, yaw),
+        when given, is used as it is. The robot starts at rest, sim time 0, progress 0; with
+        ``randomize_floor`` the floor looks new.
+        """
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        if pose is not None:
+            x, y, yaw = pose
+        elif random_start:
+            x, y, yaw = self.track.pose_at(self._rng.uniform(0.0, self.track.length))
+            offset = self._rng.uniform(-1.0, 1.0) * self.config.start_lateral_noise
+            x, y = x - offset * math.sin(yaw), y + offset * math.cos(yaw)
+            yaw += self._rng.uniform(-1.0, 1.0) * self.config.start_yaw_noise
+        else:
+            x, y, yaw = self.track.start
+        if self.config.randomize_floor:
+            self._renderer.set_floor(FloorTexture(
+                randomize_floor(self.floor.image, self._line_mask, self._rng),
+                self.floor.origin, self.floor.resolution))
+        self._client.restoreState(self._rest_state)
+        self._robot.place(float(x), float(y), math.atan2(math.sin(yaw), math.cos(yaw)))
+        self._steps = 0
+        self._progress_m = 0.0
+        self._last_arc_length = self.track.progress(float(x), float(y))
+
+    def step(self, linear_x: float, angular_z: float) -> None:
+        """
+        Drive with a body Twist (m/s, rad/s) for one control period.
+
+        Raises ``ValueError`` for NaN or infinite values (nothing moves); clips finite values to
+        ``max_linear_speed`` / ``max_angular_speed``.
+        """
+        linear_x, angular_z = robot.validate_command(
+            linear_x, angular_z, self.config.max_linear_speed, self.config.max_angular_speed)
+        self._robot.command_wheels(*robot.wheel_speeds(linear_x, angular_z))
+        for _ in range(self.config.substeps):
+            self._client.stepSimulation()
+        self._steps += 1
+        x, y, _ = self.pose
+        arc_length = self.track.progress(x, y)
+        advance = arc_length - self._last_arc_length
+        if self.track.closed:
+            advance = (advance + self.track.length / 2.0) % self.track.length \
+                - self.track.length / 2.0
+        self._progress_m += advance
+        self._last_arc_length = arc_length
+
+    def render(self) -> np.ndarray:
+        """Return the camera image at the current pose, (H, W, 3) rgb uint8."""
+        return self._renderer.render(self.camera_pose())
+
+    def camera_pose(self) -> CameraPose:
+        """Return the camera's optical frame in the world."""
+        state = self._robot.state()
+        return self.camera.pose_in_world(state.position, state.rotation)
+
+    def body_state(self) -> robot.BodyState:
+        """Return the true pose and body-frame velocity of ``base_link``."""
+        return self._robot.state()
+
+    @property
+    def pose(self) -> Tuple[float, float, float]:
+        """Return ``base_link``'s planar world pose: x and y in metres, yaw in radians."""
+        state = self._robot.state()
+        return float(state.position[0]), float(state.position[1]), state.yaw
+
+    @property
+    def sim_time(self) -> float:
+        """Return the simulated seconds since the reset."""
+        return self._steps * self.config.control_period
+
+    @property
+    def steps(self) -> int:
+        """Return the number of control steps since the reset."""
+        return self._steps
+
+    def ground_truth(self) -> GroundTruth:
+        """Return the true cross-track error and progress at the current pose."""
+        state = self._robot.state()
+        footprint = self.camera.footprint_centre(
+            self.camera.pose_in_world(state.position, state.rotation))
+        lap_fraction = self._progress_m / self.track.length
+        return GroundTruth(
+            cross_track_m=float(self.track.cross_track_error(*footprint, yaw=state.yaw)),
+            progress_m=self._progress_m, laps=max(0, math.floor(lap_fraction)),
+            lap_fraction=lap_fraction)
+
+    def close(self) -> None:
+        """Shut the physics server down and delete the temporary files."""
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
+        self._work_dir.cleanup()
+
+    def __enter__(self) -> 'FwmrSimulation':
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()

@@ -1,0 +1,199 @@
+"""FwmrSimNode in-process over real DDS: lockstep, reset, bad commands, real time, parameters."""
+
+import math
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+from ament_index_python.packages import get_package_share_directory
+from fwmr_sim.sim_node import FwmrSimNode, PARAMETERS
+from geometry_msgs.msg import PointStamped, Twist, Vector3
+from line_camera.image_conversion import image_to_rgb
+from line_camera.parameters import load_parameter_file, parameter_defaults
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
+from std_srvs.srv import Trigger
+
+STEP_QOS = QoSProfile(depth=10)
+
+
+@pytest.fixture(scope='module', autouse=True)
+def ros_context():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def stamp_s(msg) -> float:
+    stamp = msg.clock if isinstance(msg, Clock) else msg.header.stamp
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class Graph:
+    """The simulator node under test plus a peer that drives it and records what it says."""
+
+    def __init__(self, **parameters):
+        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+        self.sim = FwmrSimNode(parameter_overrides=overrides)
+        self.peer = rclpy.create_node('sim_test_peer')
+        self.cmd_vel = self.peer.create_publisher(Twist, '/cmd_vel', STEP_QOS)
+        self.received = {'image': [], 'info': [], 'clock': [], 'odom': [], 'truth': []}
+        for key, msg_type, topic, qos in (
+                ('image', Image, '/camera/image_raw', qos_profile_sensor_data),
+                ('info', CameraInfo, '/camera/camera_info', qos_profile_sensor_data),
+                ('clock', Clock, '/clock', STEP_QOS),
+                ('odom', Odometry, '/odom', STEP_QOS),
+                ('truth', PointStamped, '/ground_truth/track_error', STEP_QOS)):
+            self.peer.create_subscription(msg_type, topic, self.received[key].append, qos)
+        self.reset_client = self.peer.create_client(Trigger, '/fwmr_sim/reset')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.sim)
+        self.executor.add_node(self.peer)
+        self.spin_until(lambda: (self.cmd_vel.get_subscription_count() > 0
+                                 and all(self.received.values())),
+                        'discovery and a first frame with all its messages')
+
+    def images(self):
+        return self.received['image']
+
+    def spin_until(self, condition, what, timeout=10.0):
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, f'{what} not reached within {timeout} s'
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def step(self, linear_x, angular_z):
+        """Send one command; return the new frame (the first with a new stamp)."""
+        last = stamp_s(self.images()[-1])
+        self.cmd_vel.publish(Twist(linear=Vector3(x=float(linear_x)),
+                                   angular=Vector3(z=float(angular_z))))
+        self.spin_until(lambda: stamp_s(self.images()[-1]) != last, 'a new frame')
+        self.spin_until(lambda: all(stamp_s(self.received[key][-1]) == stamp_s(self.images()[-1])
+                                    for key in ('clock', 'odom', 'truth', 'info')),
+                        'the messages of the new frame')
+        return self.images()[-1]
+
+    def close(self):
+        self.executor.shutdown()
+        self.sim.destroy_node()
+        self.peer.destroy_node()
+
+
+@pytest.fixture
+def lockstep():
+    graph = Graph(lockstep_republish_period=0.2)
+    yield graph
+    graph.close()
+
+
+def test_lockstep_steps_once_per_command_and_stamps_everything(lockstep):
+    first = lockstep.images()[-1]
+    assert stamp_s(first) == 0.0
+    assert (first.width, first.height, first.encoding) == (480, 360, 'rgb8')
+    assert first.header.frame_id == 'camera_optical_frame'
+    start_x = lockstep.received['odom'][-1].pose.pose.position.x
+    for index in range(1, 6):
+        frame = lockstep.step(0.2, 0.0)
+        assert stamp_s(frame) == pytest.approx(0.1 * index, abs=1e-9)
+    odom = lockstep.received['odom'][-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
+    assert odom.pose.pose.position.x - start_x == pytest.approx(0.1, rel=0.1)
+    assert odom.twist.twist.linear.x == pytest.approx(0.2, rel=0.05)
+    truth = lockstep.received['truth'][-1]
+    assert truth.header.frame_id == 'track'
+    assert truth.point.y == pytest.approx(0.1, rel=0.1)
+    assert abs(truth.point.x) < 0.01 and truth.point.z == 0.0
+    info = lockstep.received['info'][-1]
+    camera = lockstep.sim.sim.camera
+    assert list(info.k) == pytest.approx(camera.intrinsics.flatten().tolist())
+    assert info.p[0] == info.k[0] and info.p[2] == info.k[2] and info.p[6] == info.k[5]
+    assert image_to_rgb(frame).shape == (360, 480, 3)
+
+
+def test_idle_lockstep_republishes_the_same_stamp(lockstep):
+    lockstep.step(0.1, 0.0)
+    count = len(lockstep.images())
+    lockstep.spin_until(lambda: len(lockstep.images()) >= count + 2, 'republished frames')
+    assert {stamp_s(image) for image in lockstep.images()[count - 1:]} == {0.1}
+
+
+def test_reset_answers_after_the_first_frame_of_the_new_episode(lockstep):
+    for _ in range(3):
+        lockstep.step(0.2, 0.3)
+    future = lockstep.reset_client.call_async(Trigger.Request())
+    lockstep.spin_until(future.done, 'the reset answer')
+    assert future.result().success
+    assert 'episode 2' in future.result().message and 'start' in future.result().message
+    lockstep.spin_until(lambda: stamp_s(lockstep.images()[-1]) == 0.0, 'the new first frame')
+    start = lockstep.sim.sim.track.start
+    lockstep.spin_until(lambda: stamp_s(lockstep.received['odom'][-1]) == 0.0, 'the new odom')
+    position = lockstep.received['odom'][-1].pose.pose.position
+    assert (position.x, position.y) == pytest.approx(start[:2], abs=1e-5)
+    assert stamp_s(lockstep.step(0.0, 0.0)) == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize('command', [(math.nan, 0.0), (0.0, math.inf)])
+def test_non_finite_commands_step_with_zero_velocity(lockstep, command):
+    lockstep.step(0.2, 0.0)
+    before = lockstep.received['odom'][-1].pose.pose.position.x
+    frame = lockstep.step(*command)
+    assert stamp_s(frame) == pytest.approx(0.2)
+    after = lockstep.received['odom'][-1]
+    # Stopping from 0.2 m/s takes a few millimetres; a NaN speed would have moved or crashed.
+    assert after.pose.pose.position.x - before < 0.01
+    assert abs(after.twist.twist.linear.x) < 0.02
+
+
+def test_realtime_steps_on_the_wall_clock_and_stops_a_stale_command():
+    graph = Graph(mode='realtime', control_period=0.05, cmd_timeout=0.3)
+    try:
+        graph.cmd_vel.publish(Twist(linear=Vector3(x=0.2)))
+        graph.spin_until(lambda: graph.received['odom'][-1].twist.twist.linear.x > 0.15,
+                         'the robot moving')
+        moving_since = time.monotonic()
+        graph.spin_until(lambda: abs(graph.received['odom'][-1].twist.twist.linear.x) < 0.01,
+                         'the robot stopping')
+        assert time.monotonic() - moving_since < 1.0
+        stamps = [stamp_s(image) for image in graph.images()]
+        assert len(stamps) >= 5
+        assert all(b - a == pytest.approx(0.05, abs=1e-9) for a, b in zip(stamps, stamps[1:]))
+    finally:
+        graph.close()
+
+
+def test_parameter_yaml_equals_the_declared_defaults():
+    path = Path(get_package_share_directory('fwmr_sim')) / 'config' / 'fwmr_sim.yaml'
+    assert load_parameter_file(path, 'fwmr_sim') == parameter_defaults(PARAMETERS)
+    node = FwmrSimNode()
+    try:
+        for name, (default, description, bounds) in PARAMETERS.items():
+            assert node.get_parameter(name).value == default
+            descriptor = node.describe_parameters([name])[0]
+            assert descriptor.description == description
+            if bounds is not None:
+                ranges = descriptor.floating_point_range or descriptor.integer_range
+                assert (ranges[0].from_value, ranges[0].to_value) == pytest.approx(bounds)
+    finally:
+        node.destroy_node()
+
+
+def test_bad_settings_exit_with_one_error_line():
+    cases = {'track:=no_such_track': 'no_such_track', 'track:=/nonexistent/track.yaml':
+             'not found', 'mode:=fast': 'mode', 'control_period:=5.0': 'control_period',
+             'camera_tilt:=0.3': 'horizon'}
+    processes = {argument: subprocess.Popen(
+        [sys.executable, '-m', 'fwmr_sim.sim_node', '--ros-args', '-p', argument],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for argument in cases}
+    for argument, process in processes.items():
+        _, stderr = process.communicate(timeout=30)
+        assert process.returncode == 1, (argument, stderr)
+        lines = stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('fwmr_sim: error:'), stderr
+        assert cases[argument] in lines[0]

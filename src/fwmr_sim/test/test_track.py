@@ -1,0 +1,551 @@
+"""Tests of fwmr_sim.track: geometry, generator, built-ins, track files, floor randomization."""
+
+import math
+from pathlib import Path
+import struct
+import zlib
+
+from ament_index_python.packages import get_package_share_directory
+from fwmr_sim.track import (
+    builtin_track, BUILTIN_TRACKS, generate_track, load_track_yaml, randomize_floor,
+    resolve_track, save_track_yaml, Track, TrackError)
+import numpy as np
+from PIL import Image
+import pytest
+import yaml
+
+
+def circle_track(radius=1.0, count=2000):
+    """Counter-clockwise circle around the origin starting at (radius, 0)."""
+    angles = np.arange(count) * (2.0 * math.pi / count)
+    return Track('circle', np.stack([radius * np.cos(angles), radius * np.sin(angles)], axis=1))
+
+
+def square_track():
+    """Counter-clockwise 2 m square given by its four corners, starting at (-1, -1)."""
+    return Track('square4', [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)])
+
+
+def brute_force_nearest(points, x, y):
+    """Return distance from (x, y) to a closed polyline and arc length of the foot, slowly."""
+    a = points
+    b = np.roll(points, -1, axis=0)
+    best = (math.inf, 0.0)
+    walked = 0.0
+    for (ax, ay), (bx, by) in zip(a, b):
+        length = math.hypot(bx - ax, by - ay)
+        t = min(1.0, max(0.0, ((x - ax) * (bx - ax) + (y - ay) * (by - ay)) / length ** 2))
+        distance = math.hypot(x - ax - t * (bx - ax), y - ay - t * (by - ay))
+        if distance < best[0]:
+            best = (distance, walked + t * length)
+        walked += length
+    return best
+
+
+def turning_angles(points):
+    """Signed heading change at every vertex of a closed polyline."""
+    edges = np.roll(points, -1, axis=0) - points
+    heading = np.arctan2(edges[:, 1], edges[:, 0])
+    return (np.diff(heading, append=heading[0]) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def min_clearance(track, window):
+    """Smallest distance between centreline points more than ``window`` m apart along it."""
+    points = track.centreline[::4]
+    steps = np.hypot(*(np.roll(points, -1, axis=0) - points).T)
+    arc = np.concatenate([[0.0], np.cumsum(steps)[:-1]])
+    along = np.abs(arc[:, None] - arc[None, :])
+    along = np.minimum(along, track.length - along)
+    distance = np.hypot(points[:, None, 0] - points[None, :, 0],
+                        points[:, None, 1] - points[None, :, 1])
+    return float(distance[along > window].min())
+
+
+def has_crossing(points):
+    """Tell whether two non-neighbouring segments of a closed polyline intersect."""
+    p = points
+    r = np.roll(points, -1, axis=0) - p
+    # Solve p_i + t r_i = p_j + u r_j for all pairs.
+    denominator = r[:, None, 0] * r[None, :, 1] - r[:, None, 1] * r[None, :, 0]
+    qp = p[None, :, :] - p[:, None, :]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        t = (qp[..., 0] * r[None, :, 1] - qp[..., 1] * r[None, :, 0]) / denominator
+        u = (qp[..., 0] * r[:, None, 1] - qp[..., 1] * r[:, None, 0]) / denominator
+    index = np.arange(len(p))
+    gap = np.abs(index[:, None] - index[None, :])
+    # Parallel segments never cross here: they would have failed the clearance test.
+    apart = (np.minimum(gap, len(p) - gap) > 1) & (np.abs(denominator) > 1e-12)
+    return bool(np.any(apart & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)))
+
+
+# --- geometry ---------------------------------------------------------------------------
+
+def test_circle_length_pose_and_wrap():
+    track = circle_track()
+    assert track.length == pytest.approx(2000 * 2.0 * math.sin(math.pi / 2000), rel=1e-12)
+    assert track.start[:2] == pytest.approx((1.0, 0.0))
+    assert track.start[2] == pytest.approx(math.pi / 2.0, abs=2e-3)
+    x, y, yaw = track.pose_at(track.length / 4.0)
+    assert (x, y) == pytest.approx((0.0, 1.0), abs=1e-5)
+    assert yaw == pytest.approx(math.pi, abs=2e-3) or yaw == pytest.approx(-math.pi, abs=2e-3)
+    assert track.pose_at(track.length + 0.3) == pytest.approx(track.pose_at(0.3))
+    assert track.pose_at(-0.3) == pytest.approx(track.pose_at(track.length - 0.3))
+    xs, ys, _ = track.pose_at(np.linspace(0.0, track.length, 7))
+    assert np.hypot(xs, ys) == pytest.approx(np.ones(7), abs=1e-5)
+
+
+def test_circle_cross_track_sign_and_progress():
+    track = circle_track()
+    # Counter-clockwise: the centre is left of the track direction, outside is right.
+    assert track.cross_track_error(0.9, 0.0) == pytest.approx(0.1, abs=1e-5)
+    assert track.cross_track_error(1.2, 0.0) == pytest.approx(-0.2, abs=1e-5)
+    assert track.progress(0.0, 1.3) == pytest.approx(track.length / 4.0, abs=1e-4)
+    # Inside the polygon the feet lie beside the vertex (0, -1), 0.5 sin(pi / 2000) away.
+    assert track.progress(0.0, -0.5) == pytest.approx(0.75 * track.length, abs=1e-3)
+    # Facing against the track the robot's own left is the other side.
+    assert track.cross_track_error(0.9, 0.0, yaw=math.pi / 2.0) > 0.0
+    assert track.cross_track_error(0.9, 0.0, yaw=-math.pi / 2.0) < 0.0
+
+
+def test_square_corners_geometry():
+    track = square_track()
+    assert track.length == pytest.approx(8.0)
+    assert track.pose_at(1.0) == pytest.approx((0.0, -1.0, 0.0))
+    assert track.pose_at(3.5) == pytest.approx((1.0, 0.5, math.pi / 2.0))
+    s, lateral = track.nearest(0.0, -0.8)
+    assert (s, lateral) == pytest.approx((1.0, 0.2))
+    assert track.nearest(0.0, -1.3) == pytest.approx((1.0, -0.3))
+    # Beyond a corner the corner itself is nearest, and it is on the right of the line.
+    s, lateral = track.nearest(1.3, -1.4)
+    assert s == pytest.approx(2.0)
+    assert lateral == pytest.approx(-0.5)
+    assert track.cross_track_error(0.0, -0.8, yaw=math.pi) == pytest.approx(-0.2)
+    assert track.bounds(0.1) == pytest.approx((-1.1125, -1.1125, 1.1125, 1.1125))
+
+
+def test_open_track_clamps():
+    track = Track('bar', [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)], closed=False)
+    assert track.length == pytest.approx(2.0)
+    assert track.pose_at(5.0)[:2] == pytest.approx((2.0, 0.0))
+    assert track.pose_at(-1.0)[:2] == pytest.approx((0.0, 0.0))
+    assert track.progress(3.0, 0.5) == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize('centreline', [
+    [(0.0, 0.0), (1.0, 0.0)],
+    [(0.0, 0.0), (1.0, 0.0), (1.0, 0.0), (0.0, 0.0)],
+    [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 1.0, 0.0)],
+    [(0.0, 0.0), (1.0, math.nan), (1.0, 1.0)],
+])
+def test_bad_centreline_is_rejected(centreline):
+    with pytest.raises(TrackError):
+        Track('bad', centreline)
+
+
+def test_bad_width_and_start_are_rejected():
+    with pytest.raises(TrackError, match='line_width'):
+        Track('bad', [(0, 0), (1, 0), (1, 1)], line_width=0.0)
+    with pytest.raises(TrackError, match='start'):
+        Track('bad', [(0, 0), (1, 0), (1, 1)], start=(0.0, math.inf, 0.0))
+    with pytest.raises(TrackError, match='start'):
+        Track('bad', [(0, 0), (1, 0), (1, 1)], start=(0.0, 0.0))
+
+
+def test_centreline_is_read_only_copy():
+    points = np.array([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)])
+    track = Track('tri', points)
+    points[0] = (5.0, 5.0)
+    assert track.centreline[0] == pytest.approx((0.0, 0.0))
+    with pytest.raises(ValueError):
+        track.centreline[0, 0] = 1.0
+
+
+def test_nearest_matches_brute_force():
+    track = builtin_track('default')
+    rng = np.random.default_rng(7)
+    xmin, ymin, xmax, ymax = track.bounds(1.5)
+    # Many points near the line, some anywhere, some off the search grid.
+    s = rng.uniform(0.0, track.length, 80)
+    x, y, yaw = track.pose_at(s)
+    offset = rng.normal(0.0, 0.05, 80)
+    queries = np.concatenate([
+        np.stack([x - np.sin(yaw) * offset, y + np.cos(yaw) * offset], axis=1),
+        np.stack([rng.uniform(xmin, xmax, 30), rng.uniform(ymin, ymax, 30)], axis=1)])
+    points = track.centreline
+    arrays = track.nearest(queries[:, 0], queries[:, 1])
+    for index, (qx, qy) in enumerate(queries):
+        distance, along = brute_force_nearest(points, qx, qy)
+        s_found, lateral = track.nearest(qx, qy)
+        assert abs(lateral) == pytest.approx(distance, abs=1e-9)
+        fx, fy, _ = track.pose_at(s_found)
+        assert math.hypot(fx - qx, fy - qy) == pytest.approx(distance, abs=1e-9)
+        assert s_found == pytest.approx(along, abs=1e-6) or distance > 0.3
+        assert (arrays[0][index], arrays[1][index]) == pytest.approx((s_found, lateral))
+
+
+def test_reversed_swaps_direction():
+    track = builtin_track('default')
+    back = track.reversed()
+    assert back.name == 'reversed:default'
+    assert back.length == pytest.approx(track.length)
+    assert back.start[:2] == pytest.approx(track.start[:2])
+    assert abs(math.remainder(back.start[2] - track.start[2] - math.pi, 2.0 * math.pi)) < 1e-9
+    # Driving along the original direction: progress grows here, shrinks on the reversed.
+    x0, y0, _ = track.pose_at(1.0)
+    x1, y1, _ = track.pose_at(1.2)
+    assert track.progress(x1, y1) - track.progress(x0, y0) == pytest.approx(0.2)
+    assert back.progress(x1, y1) - back.progress(x0, y0) == pytest.approx(-0.2)
+    assert back.progress(x0, y0) == pytest.approx(track.length - 1.0)
+    probe = (x0, y0 + 0.05)
+    assert track.cross_track_error(*probe) == pytest.approx(-back.cross_track_error(*probe))
+    twice = back.reversed()
+    assert twice.name == 'default'
+    assert np.array_equal(twice.centreline, track.centreline)
+    assert np.sum(turning_angles(track.centreline)) == pytest.approx(2.0 * math.pi)
+    assert np.sum(turning_angles(back.centreline)) == pytest.approx(-2.0 * math.pi)
+
+
+def test_rasterize_paints_line_with_its_width():
+    track = builtin_track('square')
+    resolution = 0.005
+    image, (origin_x, origin_y) = track.rasterize(resolution, margin=0.25,
+                                                  floor_value=200, line_value=10)
+    height, width = image.shape
+    assert set(np.unique(image)) == {10, 200}
+    assert (origin_x, origin_y) == pytest.approx(track.bounds(0.25)[:2])
+    assert width * resolution == pytest.approx(2.5 + 0.025 + 0.5, abs=resolution)
+
+    def pixel(x, y):
+        return image[height - 1 - int((y - origin_y) / resolution),
+                     int((x - origin_x) / resolution)]
+
+    for s in np.linspace(0.0, track.length, 40, endpoint=False):
+        x, y, _ = track.pose_at(s)
+        assert pixel(x, y) == 10
+    assert pixel(0.0, 0.0) == 200
+    assert pixel(0.0, -1.25 + 0.05) == 200
+    column = image[:, int((0.3 - origin_x) / resolution)]
+    assert np.count_nonzero(column == 10) == 2 * round(0.025 / resolution)
+    smooth, _ = track.rasterize(resolution, antialias=True)
+    assert len(np.unique(smooth)) > 2
+
+
+def test_rasterize_rejects_huge_raster():
+    with pytest.raises(TrackError, match='megapixel'):
+        builtin_track('oval').rasterize(1e-5)
+
+
+# --- generator and built-ins ------------------------------------------------------------
+
+def test_same_seed_same_track_and_seeds_differ():
+    first = generate_track(42)
+    again = generate_track(42)
+    assert first.centreline.tobytes() == again.centreline.tobytes()
+    assert first.start == again.start
+    assert first.name == 'seed:42'
+    other = generate_track(43)
+    assert other.centreline.shape != first.centreline.shape or not np.allclose(
+        other.centreline, first.centreline)
+
+
+@pytest.mark.parametrize('seed', range(20))
+def test_generated_tracks_are_followable(seed):
+    track = generate_track(seed)
+    points = track.centreline
+    steps = np.hypot(*(np.roll(points, -1, axis=0) - points).T)
+    assert steps == pytest.approx(np.full(len(steps), 0.005), abs=2e-4)
+    xmin, ymin, xmax, ymax = track.bounds()
+    assert -2.05 < xmin and xmax < 2.05 and -1.55 < ymin and ymax < 1.55
+    assert not has_crossing(points[::4])
+    assert min_clearance(track, window=0.6) >= 0.28
+    turns = turning_angles(points)
+    assert np.sum(turns) == pytest.approx(2.0 * math.pi)
+    # Sharp corners turn fast, right turns make S-bends; 'mixed' has both.
+    curvature = turns / 0.005
+    assert curvature.max() > 15.0
+    assert np.sum(turns[turns < 0.0]) < -math.radians(20.0)
+    assert track.start == pytest.approx((points[0, 0], points[0, 1], track.start[2]))
+    assert track.pose_at(0.15)[2] == pytest.approx(track.start[2], abs=1e-6)
+
+
+@pytest.mark.parametrize('kind', ['smooth', 'sharp'])
+def test_generator_kinds(kind):
+    track = generate_track(5, kind=kind, size=(3.0, 3.0), line_width=0.04, clearance=0.25)
+    curvature = np.abs(turning_angles(track.centreline)) / 0.005
+    assert track.line_width == 0.04
+    assert (curvature.max() < 6.0) if kind == 'smooth' else (curvature.max() > 15.0)
+    assert min_clearance(track, window=0.5) >= 0.23
+
+
+@pytest.mark.parametrize('options, message', [
+    ({'kind': 'wavy'}, 'unknown track kind'),
+    ({'size': (0.5, 3.0)}, 'size'),
+    ({'corner_sharpness': 1.5}, 'corner_sharpness'),
+    ({'line_width': -0.01}, 'line_width'),
+])
+def test_generator_rejects_bad_options(options, message):
+    with pytest.raises(TrackError, match=message):
+        generate_track(1, **options)
+    with pytest.raises(TrackError, match='non-negative integer'):
+        generate_track(-3)
+
+
+@pytest.mark.parametrize('name', list(BUILTIN_TRACKS))
+def test_builtin_tracks(name):
+    track = builtin_track(name)
+    assert track.name == name
+    assert not has_crossing(track.centreline[::4])
+    assert min_clearance(track, window=0.6) >= 0.3
+    assert np.sum(turning_angles(track.centreline)) == pytest.approx(2.0 * math.pi)
+    assert track.pose_at(0.0)[:2] == pytest.approx(track.start[:2])
+
+
+def test_default_track_is_complex():
+    track = builtin_track('default')
+    turns = turning_angles(track.centreline)
+    assert track.length > 10.0
+    assert np.sum(turns[turns < 0.0]) < -math.radians(100.0)
+    # The zero-radius corners: one sample spacing cuts them in two turns of ~45 deg.
+    assert np.max(np.abs(turns)) > math.radians(40.0)
+    with pytest.raises(TrackError, match='default, oval, square'):
+        builtin_track('moebius')
+
+
+def test_resolve_track_specs(tmp_path):
+    assert resolve_track('default').centreline.tobytes() == \
+        builtin_track('default').centreline.tobytes()
+    assert resolve_track(' oval ').name == 'oval'
+    assert resolve_track('seed:3').centreline.tobytes() == \
+        generate_track(3).centreline.tobytes()
+    back = resolve_track('reversed:seed:3')
+    assert back.name == 'reversed:seed:3'
+    assert back.start[2] == pytest.approx(generate_track(3).reversed().start[2])
+    saved = save_track_yaml(builtin_track('oval'), tmp_path / 'my_oval.yaml', resolution=0.01)
+    assert resolve_track(str(saved)).name == 'my_oval'
+    assert resolve_track('reversed:' + str(saved)).name == 'reversed:my_oval'
+    for spec, message in [('moebius', 'built-in name'), ('seed:x', 'seed:N'),
+                          ('seed:-2', 'seed:N'), (str(tmp_path / 'nope.yaml'), 'not found')]:
+        with pytest.raises(TrackError, match=message):
+            resolve_track(spec)
+
+
+# --- track files ------------------------------------------------------------------------
+
+def hausdorff(first, second):
+    """Symmetric Hausdorff distance between two tracks' centrelines."""
+    _, there = first.nearest(second.centreline[:, 0], second.centreline[:, 1])
+    _, back = second.nearest(first.centreline[:, 0], first.centreline[:, 1])
+    return max(np.abs(there).max(), np.abs(back).max())
+
+
+@pytest.mark.parametrize('spec, tolerance_cells', [
+    ('seed:11', 1.0), ('slalom', 1.0), ('reversed:oval', 1.0),
+    # Corners of zero radius come back rounded by about the line's half width.
+    ('default', 2.5)])
+def test_yaml_round_trip(tmp_path, spec, tolerance_cells):
+    track = resolve_track(spec)
+    resolution = 0.005
+    path = save_track_yaml(track, tmp_path / 'track.yaml', resolution=resolution)
+    raster, origin = track.rasterize(resolution)
+    assert np.array_equal(np.asarray(Image.open(tmp_path / 'track.png')), raster)
+    document = yaml.safe_load(path.read_text())
+    assert document['origin'][:2] == pytest.approx(origin)
+    loaded = load_track_yaml(path)
+    assert loaded.name == 'track'
+    assert loaded.start[:2] == pytest.approx(track.start[:2])
+    assert math.remainder(loaded.start[2] - track.start[2], 2.0 * math.pi) == \
+        pytest.approx(0.0, abs=1e-8)
+    assert loaded.line_width == track.line_width
+    assert loaded.length == pytest.approx(track.length, rel=0.01)
+    assert hausdorff(track, loaded) <= tolerance_cells * resolution
+    _, lateral = track.nearest(loaded.centreline[:, 0], loaded.centreline[:, 1])
+    assert np.sqrt(np.mean(lateral ** 2)) < 0.5 * resolution
+    # Same direction: arc length grows the same way on both.
+    s_track = track.progress(*loaded.pose_at(1.0)[:2])
+    assert s_track == pytest.approx(1.0, abs=0.02)
+
+
+def test_loader_follows_map_server_semantics(tmp_path):
+    track = builtin_track('slalom')
+    path = save_track_yaml(track, tmp_path / 'plain.yaml', resolution=0.01)
+    reference = load_track_yaml(path)
+    grey = np.asarray(Image.open(tmp_path / 'plain.png'))
+    document = yaml.safe_load(path.read_text())
+    # A negated colour image (light line on dark floor) with no line_width given.
+    Image.fromarray(np.repeat(255 - grey[..., None], 3, axis=2)).save(tmp_path / 'neg.png')
+    negated = dict(document, image='neg.png', negate=1)
+    del negated['line_width']
+    (tmp_path / 'neg.yaml').write_text(yaml.safe_dump(negated))
+    loaded = load_track_yaml(tmp_path / 'neg.yaml')
+    assert np.array_equal(loaded.centreline, reference.centreline)
+    assert loaded.line_width == pytest.approx(track.line_width, rel=0.25)
+    # The same map turned a quarter turn in the file, with the origin yaw undoing it.
+    Image.fromarray(np.rot90(grey)).save(tmp_path / 'turned.png')
+    height = grey.shape[0]
+    turned = dict(document, image='turned.png', origin=[
+        document['origin'][0], document['origin'][1] + height * 0.01, -math.pi / 2.0])
+    (tmp_path / 'turned.yaml').write_text(yaml.safe_dump(turned))
+    assert hausdorff(load_track_yaml(tmp_path / 'turned.yaml'), reference) < 0.01
+
+
+def test_loader_ignores_specks(tmp_path):
+    track = builtin_track('oval')
+    path = save_track_yaml(track, tmp_path / 'oval.yaml', resolution=0.01)
+    grey = np.array(Image.open(tmp_path / 'oval.png'))
+    grey[20:24, 20:24] = 0
+    Image.fromarray(grey).save(tmp_path / 'oval.png')
+    assert hausdorff(load_track_yaml(path), track) < 0.01
+
+
+def test_shipped_track_file_is_the_default():
+    share = Path(get_package_share_directory('fwmr_sim'))
+    shipped = load_track_yaml(share / 'tracks' / 'default.yaml')
+    assert hausdorff(shipped, builtin_track('default')) < 2.5 * 0.005
+
+
+def png_with_header(width, height):
+    """Return a tiny PNG file whose IHDR claims ``width`` x ``height`` grey pixels."""
+    def chunk(kind, data):
+        return (struct.pack('>I', len(data)) + kind + data
+                + struct.pack('>I', zlib.crc32(kind + data)))
+    header = struct.pack('>IIBBBBB', width, height, 8, 0, 0, 0, 0)
+    return (b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', header)
+            + chunk(b'IDAT', zlib.compress(b'\x00' * 64)) + chunk(b'IEND', b''))
+
+
+@pytest.fixture
+def valid_map(tmp_path):
+    """Write a valid oval track map; return (yaml path, its document, grey image)."""
+    path = save_track_yaml(builtin_track('oval'), tmp_path / 'map.yaml', resolution=0.01)
+    return path, yaml.safe_load(path.read_text()), np.asarray(Image.open(tmp_path / 'map.png'))
+
+
+def rewrite(path, document=None, text=None):
+    path.write_text(text if text is not None else yaml.safe_dump(document))
+
+
+BAD_DOCUMENTS = [
+    ({'image': 5}, 'image must be a file name'),
+    ({'resolution': 'fine'}, 'resolution must be a number'),
+    ({'resolution': -0.01}, 'resolution must be a number'),
+    ({'resolution': True}, 'resolution must be a number'),
+    ({'origin': [1.0]}, 'origin must be a list'),
+    ({'start': 'here'}, 'start must be a list'),
+    ({'start': [0.0, 'a', 0.0]}, 'start must be a list'),
+    ({'negate': 2}, 'negate must be 0 or 1'),
+    ({'occupied_thresh': 1.5}, 'occupied_thresh must be a number'),
+    ({'free_thresh': 0.9}, 'free_thresh 0.9 is above'),
+    ({'mode': 'raw'}, 'mode must be trinary or scale'),
+    ({'line_width': 0.0}, 'line_width must be a number'),
+    ({'image': 'nothere.png'}, "image 'nothere.png' not found"),
+    ({'start': [0.0, 0.0, 0.0]}, 'from the nearest line pixel'),
+    ({'start': [0.0, -0.9, math.pi / 2.0]}, 'across the line'),
+]
+
+
+@pytest.mark.parametrize('change, message', BAD_DOCUMENTS)
+def test_bad_yaml_values_are_rejected(valid_map, change, message):
+    path, document, _ = valid_map
+    rewrite(path, dict(document, **change))
+    with pytest.raises(TrackError, match=message) as raised:
+        load_track_yaml(path)
+    assert str(path) in str(raised.value) and '\n' not in str(raised.value)
+
+
+@pytest.mark.parametrize('text, message', [
+    ('image: [unclosed\n', 'not valid YAML at line'),
+    ('- 1\n- 2\n', 'expected a mapping'),
+    ('', 'expected a mapping'),
+    ('image: map.png\nresolution: 0.01\n', 'missing key.*origin, start'),
+])
+def test_bad_yaml_text_is_rejected(valid_map, text, message):
+    path, _, _ = valid_map
+    rewrite(path, text=text)
+    with pytest.raises(TrackError, match=message):
+        load_track_yaml(path)
+
+
+def test_missing_or_odd_files_are_rejected(tmp_path):
+    with pytest.raises(TrackError, match='not found'):
+        load_track_yaml(tmp_path / 'absent.yaml')
+    with pytest.raises(TrackError, match='is not a file'):
+        load_track_yaml(tmp_path)
+    (tmp_path / 'huge.yaml').write_bytes(b'#' * (2 << 20))
+    with pytest.raises(TrackError, match='bytes'):
+        load_track_yaml(tmp_path / 'huge.yaml')
+    (tmp_path / 'binary.yaml').write_bytes(b'image: \x00\x01\xff')
+    with pytest.raises(TrackError, match='not valid YAML') as raised:
+        load_track_yaml(tmp_path / 'binary.yaml')
+    assert '\n' not in str(raised.value)
+
+
+@pytest.mark.parametrize('content, message', [
+    (b'this is not a png', 'cannot be read as an image'),
+    (png_with_header(100_000, 100_000), 'too large'),
+    (png_with_header(7000, 7000), 'too large.*7000x7000'),
+    (png_with_header(40, 30), 'cannot be read as an image'),
+])
+def test_bad_images_are_rejected(valid_map, content, message):
+    path, _, _ = valid_map
+    (path.parent / 'map.png').write_bytes(content)
+    with pytest.raises(TrackError, match=message):
+        load_track_yaml(path)
+
+
+def test_truncated_png_is_rejected(valid_map):
+    path, _, _ = valid_map
+    image = path.parent / 'map.png'
+    image.write_bytes(image.read_bytes()[:300])
+    with pytest.raises(TrackError, match='cannot be read as an image'):
+        load_track_yaml(path)
+
+
+def draw_and_load(path, grey, start):
+    """Save ``grey`` as the map image with the given start and load it."""
+    Image.fromarray(grey).save(path.parent / 'map.png')
+    document = yaml.safe_load(path.read_text())
+    rewrite(path, dict(document, start=start))
+    return load_track_yaml(path)
+
+
+def test_image_without_a_closed_line_is_rejected(valid_map):
+    path, document, grey = valid_map
+    height, width = grey.shape
+    origin_x, origin_y = document['origin'][:2]
+    row = height // 2
+    start = [origin_x + (width // 2 + 0.5) * 0.01, origin_y + (height - row - 0.5) * 0.01, 0.0]
+    with pytest.raises(TrackError, match='no line'):
+        draw_and_load(path, np.full_like(grey, 255), start)
+    bar = np.full_like(grey, 255)
+    bar[row - 1:row + 2, 20:width - 20] = 0
+    with pytest.raises(TrackError, match='does not form a closed loop'):
+        draw_and_load(path, bar, start)
+    # A dead end from the bottom straight (y = -0.9) up to y = -0.3, at x = 0.5.
+    loop_and_tail = grey.copy()
+    col = int((0.5 - origin_x) / 0.01)
+    top, bottom = (height - 1 - int((y - origin_y) / 0.01) for y in (-0.3, -0.9))
+    loop_and_tail[top:bottom + 1, col - 1:col + 2] = 0
+    with pytest.raises(TrackError, match='branches or crosses'):
+        draw_and_load(path, loop_and_tail, document['start'])
+
+
+# --- floor appearance -------------------------------------------------------------------
+
+def test_randomize_floor():
+    raster, _ = builtin_track('oval').rasterize(0.01, floor_value=200, line_value=20)
+    mask = raster == 20
+    unchanged = randomize_floor(raster, mask, np.random.default_rng(0), 0.0, 0.0, 0.0)
+    assert np.array_equal(unchanged, raster)
+    first = randomize_floor(raster, mask, np.random.default_rng(3))
+    again = randomize_floor(raster, mask, np.random.default_rng(3))
+    other = randomize_floor(raster, mask, np.random.default_rng(4))
+    assert first.dtype == np.uint8 and first.shape == raster.shape
+    assert np.array_equal(first, again) and not np.array_equal(first, other)
+    assert np.mean(first[mask]) + 60 < np.mean(first[~mask])
+    assert np.std(first[~mask]) > 2.0
+    colour = randomize_floor(np.repeat(raster[..., None], 3, axis=2), mask,
+                             np.random.default_rng(3))
+    assert colour.shape == raster.shape + (3,)
+    assert np.array_equal(colour[..., 1], first)
+    with pytest.raises(ValueError):
+        randomize_floor(raster, mask[1:], np.random.default_rng(0))

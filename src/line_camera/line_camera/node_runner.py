@@ -1,0 +1,77 @@
+"""
+The ``main`` of a node: init, build, spin until Ctrl-C or SIGTERM, a last action, shut down.
+
+rclpy's own signal handlers shut the context down inside the signal, so nothing can be
+published afterwards: a motion node could not send its final zero Twist. :func:`run_node`
+therefore installs none; SIGINT raises ``KeyboardInterrupt`` as plain Python does, SIGTERM is
+turned into the same, and the executor spins in short slices so the interrupt is seen within
+0.1 s even when no message arrives. Then ``on_stop(node)`` runs while the context is still
+valid, the node is destroyed and the context shut down.
+"""
+
+import signal
+import sys
+from typing import Callable, Optional, Sequence
+
+from line_camera.parameters import ParameterTable
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+
+SPIN_SLICE_S = 0.1
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def usage(name: str, summary: str, parameters: ParameterTable) -> str:
+    """Return the ``--help`` text of an executable: what it does and its parameters."""
+    lines = [f'usage: {name} [--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
+             summary, '', 'parameters (default; description):']
+    for parameter, (default, description, bounds) in parameters.items():
+        limits = f' [{bounds[0]}, {bounds[1]}]' if bounds else ''
+        lines.append(f'  {parameter} = {default!r}{limits}: {description}')
+    return '\n'.join(lines)
+
+
+def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
+             on_stop: Optional[Callable[[Node], None]] = None, summary: str = '',
+             parameters: Optional[ParameterTable] = None) -> int:
+    """
+    Run the node ``node_factory()`` builds until interrupted; return the exit code.
+
+    ``-h`` / ``--help`` (outside ``--ros-args``) prints :func:`usage` and returns 0. A
+    ``ValueError`` or ``ParameterException`` while building the node is a user's bad setting:
+    it is printed as one line ``name: error: ...`` and the exit code is 1.
+    """
+    user_args = remove_ros_args(args=list(sys.argv if args is None else args))[1:]
+    if '-h' in user_args or '--help' in user_args:
+        print(usage(name, summary, parameters or {}))
+        return 0
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
+    node = None
+    try:
+        try:
+            node = node_factory()
+        except (ValueError, ParameterException) as error:
+            print(f'{name}: error: {error}', file=sys.stderr)
+            return 1
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_SLICE_S)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            if on_stop is not None and rclpy.ok():
+                on_stop(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGTERM, previous_sigterm)
+    return 0

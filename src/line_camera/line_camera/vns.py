@@ -1,0 +1,139 @@
+"""
+The classical visual-servoing (VNS) baseline the paper compares the DQN with.
+
+The paper's reference [33] servoes on image moments: the line's centroid ``m10 / m00`` in the
+thresholded frame is the setpoint and the image centre the feedback (``perception`` computes the
+centroid of the line component it finds, ``LineMeasurement.centroid_x``). ``feature='rect'``
+servoes on the paper's rectangle-centre error instead.
+
+Discrete rule (the DQN's three actions, ``actions.PAPER_ACTIONS``): error within
+``+-dead_band_px`` -> forward; line right of the centre (error > 0) -> turn right in place;
+left -> turn left in place.
+
+Continuous variant: ``angular_z = -gain * error`` (clipped to ``+-angular_speed``) and
+``linear_x = linear_speed * max(0, 1 - |error| / slowdown_px)``, so the robot slows into
+corners instead of overshooting them.
+
+Defaults chosen by measurement (one lap of each built-in track in the in-process
+``fwmr_sim.task.LineFollowingTask``, RMSE of the paper's rectangle error): dead band 20 px laps
+every track at 29-43 px, 80 px at 78-84 px (the lead's prototype: 34-38 and 74-84 px on unseen
+tracks); continuous ``gain`` 0.02 rad/s per px with ``slowdown_px`` 120 laps at 22-43 px,
+against 51-74 px for gain 0.004 with 240 px.
+
+Lost line: turn in place toward the side where the line was last seen (the sign of the last
+error outside the dead band; before any sighting, left) until the line is back.
+"""
+
+import math
+from typing import Dict, Tuple
+
+from line_camera.actions import PAPER_ACTIONS
+from line_camera.perception import LineMeasurement
+
+LEFT, FORWARD, RIGHT = 0, 1, 2
+FEATURES = ('moment', 'rect')
+
+
+class VnsController:
+    """
+    Image-moment visual servoing; also the evaluation-plugin controller (``reset``, ``act``).
+
+    Speeds in m/s and rad/s, errors in px of a 480-px-wide frame, ``gain`` in rad/s per px.
+    """
+
+    def __init__(self, dead_band_px: float = 20.0, continuous: bool = False,
+                 feature: str = 'moment', linear_speed: float = PAPER_ACTIONS[FORWARD].linear_x,
+                 angular_speed: float = PAPER_ACTIONS[LEFT].angular_z, gain: float = 0.02,
+                 slowdown_px: float = 120.0):
+        if feature not in FEATURES:
+            raise ValueError(f'feature must be one of {FEATURES}, got {feature!r}')
+        for name, value in (('dead_band_px', dead_band_px), ('linear_speed', linear_speed),
+                            ('angular_speed', angular_speed), ('gain', gain)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} must be finite and >= 0, got {value}')
+        if not (math.isfinite(slowdown_px) and slowdown_px > 0.0):
+            raise ValueError(f'slowdown_px must be finite and > 0, got {slowdown_px}')
+        self.dead_band_px = dead_band_px
+        self.continuous = continuous
+        self.feature = feature
+        self.linear_speed = linear_speed
+        self.angular_speed = angular_speed
+        self.gain = gain
+        self.slowdown_px = slowdown_px
+        self._last_side = LEFT
+
+    def reset(self) -> None:
+        """Forget where the line was last seen (start of an episode)."""
+        self._last_side = LEFT
+
+    def error_of(self, measurement: LineMeasurement) -> float:
+        """Return the error this controller servoes on (NaN when the line is lost)."""
+        if not measurement.seen:
+            return math.nan
+        if self.feature == 'moment':
+            return measurement.centroid_error_px
+        return measurement.error_px
+
+    def decide_error(self, error_px: float) -> int:
+        """Return the discrete action (index into PAPER_ACTIONS) for an error; NaN = lost."""
+        if not math.isfinite(error_px):
+            return self._last_side
+        if abs(error_px) <= self.dead_band_px:
+            return FORWARD
+        self._last_side = RIGHT if error_px > 0.0 else LEFT
+        return self._last_side
+
+    def command_error(self, error_px: float) -> Tuple[float, float]:
+        """Return ``(linear_x, angular_z)`` for an error (NaN = lost)."""
+        action = self.decide_error(error_px)
+        if not self.continuous or not math.isfinite(error_px):
+            return self._scaled(action)
+        angular_z = max(-self.angular_speed, min(self.angular_speed, -self.gain * error_px))
+        linear_x = self.linear_speed * max(0.0, 1.0 - abs(error_px) / self.slowdown_px)
+        return linear_x, angular_z
+
+    def decide(self, measurement: LineMeasurement) -> int:
+        """Return the discrete action (index into PAPER_ACTIONS) for a measurement."""
+        return self.decide_error(self.error_of(measurement))
+
+    def command(self, measurement: LineMeasurement) -> Tuple[float, float]:
+        """Return ``(linear_x, angular_z)`` for a measurement."""
+        return self.command_error(self.error_of(measurement))
+
+    def act(self, observation) -> Tuple[float, float]:
+        """Evaluation-plugin protocol: command for ``observation.measurement``."""
+        return self.command(observation.measurement)
+
+    def _scaled(self, action: int) -> Tuple[float, float]:
+        """Return a discrete action's Twist at this controller's speeds."""
+        if action == FORWARD:
+            return self.linear_speed, 0.0
+        return 0.0, self.angular_speed if action == LEFT else -self.angular_speed
+
+
+OPTION_TYPES: Dict[str, type] = {'dead_band_px': float, 'feature': str, 'linear_speed': float,
+                                 'angular_speed': float, 'gain': float, 'slowdown_px': float}
+
+
+def _from_options(continuous: bool, options: Dict[str, str]) -> VnsController:
+    unknown = sorted(set(options) - set(OPTION_TYPES))
+    if unknown:
+        raise ValueError(f'unknown VNS option(s) {", ".join(unknown)}; '
+                         f'known: {", ".join(OPTION_TYPES)}')
+    values = {}
+    for name, text in options.items():
+        try:
+            values[name] = OPTION_TYPES[name](text)
+        except ValueError:
+            raise ValueError(f'VNS option {name}={text!r} is not a number') from None
+    return VnsController(continuous=continuous, **values)
+
+
+def vns(**options: str) -> VnsController:
+    """Return the discrete three-action controller (evaluation plugin ``vns``)."""
+    return _from_options(False, options)
+
+
+def vns_continuous(**options: str) -> VnsController:
+    """Return the proportional controller (evaluation plugin ``vns_continuous``)."""
+    return _from_options(True, options)

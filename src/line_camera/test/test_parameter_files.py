@@ -1,0 +1,42 @@
+"""The installed config/<executable>.yaml files hold exactly the defaults the nodes declare."""
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from line_camera import line_camera_node, vns_follower_node
+from line_camera.parameters import load_parameter_file, parameter_defaults
+import pytest
+import rclpy
+
+NODES = [('line_camera', line_camera_node.LineCameraNode, line_camera_node.PARAMETERS),
+         ('vns_follower', vns_follower_node.VnsFollowerNode, vns_follower_node.PARAMETERS)]
+IMPLICIT = {'use_sim_time', 'start_type_description_service'}
+
+
+@pytest.fixture
+def context():
+    """Yield an initialised rclpy context of the test's own."""
+    ros_context = rclpy.Context()
+    rclpy.init(context=ros_context)
+    yield ros_context
+    rclpy.shutdown(context=ros_context)
+
+
+@pytest.mark.parametrize('name, node_class, table', NODES)
+def test_yaml_equals_declared_defaults(context, name, node_class, table):
+    path = Path(get_package_share_directory('line_camera')) / 'config' / f'{name}.yaml'
+    from_file = load_parameter_file(path, name)
+    assert from_file == parameter_defaults(table)
+    node = node_class(context=context)
+    try:
+        declared = {key: node.get_parameter(key).value
+                    for key in node._parameters if key not in IMPLICIT}
+        assert declared == from_file
+        for key, value in from_file.items():
+            descriptor = node.describe_parameter(key)
+            assert descriptor.description, key
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                ranges = descriptor.floating_point_range or descriptor.integer_range
+                assert ranges and ranges[0].from_value <= value <= ranges[0].to_value, key
+    finally:
+        node.destroy_node()

@@ -1,0 +1,161 @@
+"""VnsFollowerNode in-process over real DDS: one line error in, one /cmd_vel out."""
+
+import math
+import time
+
+from geometry_msgs.msg import PointStamped, Twist
+from line_camera.vns_follower_node import VnsFollowerNode
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+TIMEOUT_S = 10.0
+
+
+class Graph:
+    """A VnsFollowerNode and a peer that sends it errors and records its commands."""
+
+    def __init__(self, **parameters):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+        self.node = VnsFollowerNode(context=self.context, parameter_overrides=overrides)
+        self.peer = rclpy.create_node('vns_follower_test_peer', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.commands = []
+        self.peer.create_subscription(Twist, '/cmd_vel', self.commands.append, 10)
+        self.publishers = {topic: self.peer.create_publisher(PointStamped, topic, 10)
+                           for topic in ('/line_error', '/line_camera/moment_error')}
+        self.resets = 0
+        self.peer.create_service(Trigger, '/fwmr_sim/reset', self._on_reset)
+        self.spin_until(lambda: self.node.count_subscribers('/cmd_vel') > 0, 'peer subscribed')
+
+    def _on_reset(self, request, response):
+        self.resets += 1
+        response.success = True
+        return response
+
+    def spin_until(self, condition, what, timeout=TIMEOUT_S):
+        """Spin both nodes until ``condition`` holds."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                raise TimeoutError(what)
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_for(self, seconds):
+        """Spin both nodes for ``seconds``."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def answer(self, error_px, sec, topic='/line_camera/moment_error', seen=True) -> Twist:
+        """Send one error stamped ``sec`` s; return the command it is answered with."""
+        expected = len(self.commands) + 1
+        subscribed = self.publishers[topic]
+        self.spin_until(lambda: subscribed.get_subscription_count() > 0, f'{topic} subscribed')
+        subscribed.publish(error_message(error_px, sec, seen))
+        self.spin_until(lambda: len(self.commands) >= expected, 'command')
+        return self.commands[-1]
+
+    def close(self):
+        """Destroy both nodes and the context."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.peer.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def error_message(error_px: float, sec: int, seen: bool = True) -> PointStamped:
+    """Return a /line_error-layout message."""
+    msg = PointStamped(header=Header(frame_id='camera_optical'))
+    msg.header.stamp.sec = sec
+    msg.point.x = error_px if seen else math.nan
+    msg.point.y = 240.0 + error_px if seen else math.nan
+    msg.point.z = 1.0 if seen else 0.0
+    return msg
+
+
+@pytest.fixture
+def graph():
+    """Yield a follower with its default parameters."""
+    running = Graph()
+    yield running
+    running.close()
+
+
+def twist(command: Twist):
+    """Return ``(linear.x, angular.z)``."""
+    return command.linear.x, command.angular.z
+
+
+def test_each_error_is_answered_with_one_paper_action(graph):
+    assert twist(graph.answer(0.0, 1)) == (0.2, 0.0)
+    assert twist(graph.answer(85.0, 2)) == (0.0, -0.5)
+    assert twist(graph.answer(-85.0, 3)) == (0.0, 0.5)
+    assert twist(graph.answer(math.nan, 4, seen=False)) == (0.0, 0.5)  # last seen left
+
+
+def test_a_republished_frame_is_not_answered_twice(graph):
+    graph.answer(10.0, 7)
+    graph.publishers['/line_camera/moment_error'].publish(error_message(10.0, 7))
+    graph.spin_for(0.5)
+    assert len(graph.commands) == 1 and graph.node.commands_sent == 1
+    graph.answer(10.0, 8)
+    assert len(graph.commands) == 2
+
+
+def test_default_feature_ignores_the_rectangle_error(graph):
+    graph.publishers['/line_error'].publish(error_message(50.0, 1))
+    graph.spin_for(0.5)
+    assert not graph.commands
+
+
+def test_rect_feature_follows_line_error_and_continuous_mode_is_proportional():
+    graph = Graph(feature='rect', mode='continuous', gain=0.01, slowdown_px=100.0)
+    try:
+        linear_x, angular_z = twist(graph.answer(30.0, 1, topic='/line_error'))
+        assert angular_z == pytest.approx(-0.3) and linear_x == pytest.approx(0.14)
+    finally:
+        graph.close()
+
+
+def test_huge_and_infinite_errors_give_commands_within_the_limits(graph):
+    for sec, error in enumerate((1e300, -math.inf, math.inf, -1e300), start=1):
+        linear_x, angular_z = twist(graph.answer(error, sec))
+        assert math.isfinite(linear_x) and abs(angular_z) <= 0.5
+
+
+def test_stall_calls_the_reset_service_once_per_timeout():
+    graph = Graph(stall_timeout=0.3)
+    try:
+        graph.spin_until(lambda: graph.resets >= 1, 'reset called', timeout=5.0)
+        graph.spin_for(0.1)
+        assert graph.resets == 1
+        graph.answer(0.0, 1)
+        graph.spin_until(lambda: graph.resets >= 2, 'reset called again', timeout=5.0)
+    finally:
+        graph.close()
+
+
+def test_zero_twist_on_stop(graph):
+    graph.answer(0.0, 1)
+    graph.node.stop()
+    graph.spin_until(lambda: len(graph.commands) == 2, 'stop command')
+    assert twist(graph.commands[-1]) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize('name, value', [('mode', 'fast'), ('feature', 'area')])
+def test_bad_choices_are_rejected_by_name(name, value):
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        with pytest.raises(ValueError, match=f'parameter {name} = {value!r}'):
+            VnsFollowerNode(context=context, parameter_overrides=[Parameter(name, value=value)])
+    finally:
+        rclpy.shutdown(context=context)

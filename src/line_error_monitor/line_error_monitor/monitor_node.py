@@ -1,0 +1,269 @@
+"""
+Node ``line_error_monitor``: tracking statistics on ``/diagnostics``, CSV logs, MCAP recording.
+
+Subscribes ``/line_error`` (and ``/ground_truth/track_error`` when a simulator publishes it,
+paired by stamp), keeps :class:`~line_error_monitor.statistics.TrackingStatistics` and every
+``publish_period`` s publishes one ``diagnostic_msgs/DiagnosticStatus`` named
+``line_error_monitor: tracking`` with the summary as key/values (progress first).
+"""
+
+import csv
+import math
+import sys
+from typing import Dict, List, Optional, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, Twist
+from line_camera.node_runner import run_node
+from line_camera.parameters import declare_parameters
+from line_error_monitor.pairing import EpisodeWatcher, StampPairer
+from line_error_monitor.recording import McapRecorder, RecordingError
+from line_error_monitor.statistics import SUMMARY_KEYS, TrackingStatistics
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from sensor_msgs.msg import Image
+
+NODE_NAME = 'line_error_monitor'
+STATUS_NAME = 'line_error_monitor: tracking'
+HARDWARE_ID = 'sim'
+LINE_ERROR_TOPIC = '/line_error'
+GROUND_TRUTH_TOPIC = '/ground_truth/track_error'
+IMAGE_TOPIC = '/camera/image_raw'
+RECORDED_TOPICS = {
+    IMAGE_TOPIC: Image,
+    LINE_ERROR_TOPIC: PointStamped,
+    '/cmd_vel': Twist,
+    '/odom': Odometry,
+    GROUND_TRUTH_TOPIC: PointStamped,
+}
+STEP_COLUMNS = ('stamp_s', 'episode', 'error_px', 'setpoint_px', 'seen', 'cross_track_m',
+                'progress_m', 'laps')
+SUMMARY_COLUMNS = ('stamp_s', 'episode', 'level') + SUMMARY_KEYS
+# Reliable with room for a burst: per-frame topics must not silently drop steps.
+STEP_QOS = QoSProfile(depth=100)
+
+# name: (default, description, (low, high) or None)
+PARAMETERS = {
+    'publish_period': (1.0, 'seconds between two /diagnostics messages (node clock: sim time '
+                            'with use_sim_time)', (0.01, 3600.0)),
+    'window': (0, 'statistics over the last N steps; 0 = all steps (since start, or since the '
+                  'episode start with reset_on_episode)', (0, 10_000_000)),
+    'reset_on_episode': (False, 'clear the statistics when an episode restart is seen in the '
+                                'ground truth (progress jump or lap count drop)', None),
+    'episode_jump': (0.5, 'progress change in m between two steps that marks an episode '
+                          'restart', (0.01, 1000.0)),
+    'moving_threshold': (0.005, 'progress in m per step above which a step counts as moving',
+                         (0.0, 1.0)),
+    'warn_lost_share': (0.2, 'WARN when the share of lost-line steps reaches this',
+                        (0.0, 1.0)),
+    'error_lost_share': (0.5, 'ERROR when the share of lost-line steps reaches this',
+                         (0.0, 1.0)),
+    'warn_moving_share': (0.1, 'WARN when the share of moving steps is below this (the robot '
+                               'parks); 0 disables', (0.0, 1.0)),
+    'csv_path': ('', 'CSV file of one row per step; empty = off', None),
+    'summary_csv_path': ('', 'CSV file of one summary row per publish period; empty = off',
+                         None),
+    'record_path': ('', 'MCAP file recording ' + ', '.join(RECORDED_TOPICS) + '; empty = off',
+                    None),
+}
+
+
+class MonitorSetupError(ValueError):
+    """The node cannot start with the given parameters (unwritable file, bad thresholds)."""
+
+
+def format_value(value) -> str:
+    """Render a summary value for a diagnostic KeyValue or a CSV cell."""
+    if isinstance(value, int):
+        return str(int(value))
+    if isinstance(value, float):
+        return 'nan' if math.isnan(value) else f'{value:.6g}'
+    return str(value)
+
+
+def diagnostic_level(summary: Dict[str, float], warn_lost_share: float,
+                     error_lost_share: float, warn_moving_share: float) -> tuple:
+    """Return ``(level, message)`` for a summary: OK, WARN (many lost, parked) or ERROR."""
+    if summary['steps'] == 0:
+        return DiagnosticStatus.WARN, f'no {LINE_ERROR_TOPIC} received yet'
+    lost = summary['lost_share']
+    text = (f"progress {summary['progress_m']:.2f} m, {summary['laps']:g} laps, "
+            f"RMSE {summary['rmse_px']:.1f} px, lost {lost:.0%} of {summary['steps']} steps")
+    if lost >= error_lost_share:
+        return DiagnosticStatus.ERROR, 'line lost too often: ' + text
+    if lost >= warn_lost_share:
+        return DiagnosticStatus.WARN, 'line lost often: ' + text
+    moving = summary['moving_share']
+    if warn_moving_share > 0.0 and not math.isnan(moving) and moving < warn_moving_share:
+        return DiagnosticStatus.WARN, f'robot hardly advances (moving {moving:.0%}): ' + text
+    return DiagnosticStatus.OK, text
+
+
+class _CsvLog:
+    """A CSV file with a header row, flushed on demand."""
+
+    def __init__(self, path: str, columns: Sequence[str]):
+        try:
+            self._file = open(path, 'w', newline='')
+        except OSError as error:
+            raise MonitorSetupError(f'cannot write CSV {path}: {error.strerror}') from None
+        self._writer = csv.writer(self._file)
+        self._writer.writerow(columns)
+
+    def write(self, row: Sequence) -> None:
+        self._writer.writerow([format_value(value) for value in row])
+
+    def flush(self) -> None:
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+class LineErrorMonitorNode(Node):
+    """Tracking statistics of ``/line_error`` (+ ground truth) on ``/diagnostics``, CSV, MCAP."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self._outputs: List = []
+        try:
+            self._setup()
+        except Exception:
+            # A refused setting must not leave open files or a half-built node in the graph.
+            self._close_outputs()
+            Node.destroy_node(self)
+            raise
+
+    def _setup(self) -> None:
+        self.config = declare_parameters(self, PARAMETERS)
+        config = self.config
+        if config['warn_lost_share'] > config['error_lost_share']:
+            raise MonitorSetupError('warn_lost_share must not exceed error_lost_share')
+        self.statistics = TrackingStatistics(config['window'], config['moving_threshold'])
+        self._pairer = StampPairer()
+        self._episodes = EpisodeWatcher(config['episode_jump'])
+        self.episode = 1
+        self._warned_malformed = False
+        self._step_log = self._open_csv('csv_path', STEP_COLUMNS)
+        self._summary_log = self._open_csv('summary_csv_path', SUMMARY_COLUMNS)
+        self.recorder = self._open_recorder()
+        # Ground truth first: when both are ready the executor takes them in creation order,
+        # and the simulator publishes a frame's ground truth before the frame.
+        self.create_subscription(PointStamped, GROUND_TRUTH_TOPIC, self._on_ground_truth,
+                                 STEP_QOS)
+        self.create_subscription(PointStamped, LINE_ERROR_TOPIC, self._on_line_error, STEP_QOS)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(config['publish_period'], self.publish_diagnostics)
+
+    def _open_csv(self, parameter: str, columns: Sequence[str]) -> Optional[_CsvLog]:
+        path = self.config[parameter]
+        if not path:
+            return None
+        log = _CsvLog(path, columns)
+        self._outputs.append(log)
+        return log
+
+    def _open_recorder(self) -> Optional[McapRecorder]:
+        path = self.config['record_path']
+        if not path:
+            return None
+        topics = {topic: f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+                  for topic, msg_type in RECORDED_TOPICS.items()}
+        try:
+            recorder = McapRecorder(path, topics)
+        except RecordingError as error:
+            raise MonitorSetupError(str(error)) from None
+        self._outputs.append(recorder)
+        for topic, msg_type in RECORDED_TOPICS.items():
+            qos = qos_profile_sensor_data if topic == IMAGE_TOPIC else STEP_QOS
+            self.create_subscription(msg_type, topic, self._recording_callback(topic), qos,
+                                     raw=True)
+        return recorder
+
+    def _recording_callback(self, topic: str):
+        def record(data: bytes) -> None:
+            self.recorder.write(topic, data, self.get_clock().now().nanoseconds)
+        return record
+
+    def _on_line_error(self, msg: PointStamped) -> None:
+        self._process(self._pairer.add_sample(_stamp_ns(msg), msg.point))
+
+    def _on_ground_truth(self, msg: PointStamped) -> None:
+        self._process(self._pairer.add_ground_truth(_stamp_ns(msg), msg.point))
+
+    def _process(self, pairs) -> None:
+        for stamp_ns, point, ground_truth in pairs:
+            seen = point.z > 0.5
+            if seen and not math.isfinite(point.x) and not self._warned_malformed:
+                self._warned_malformed = True
+                self.get_logger().warning(
+                    f'{LINE_ERROR_TOPIC} says the line is seen but its error is {point.x}; '
+                    'such steps count as lost')
+            cross_track = progress = laps = None
+            if ground_truth is not None:
+                cross_track, progress, laps = ground_truth.x, ground_truth.y, ground_truth.z
+                if (math.isfinite(progress) and math.isfinite(laps)
+                        and self._episodes.is_restart(progress, laps)):
+                    self._start_episode()
+            self.statistics.add(point.x, seen, cross_track, progress, laps)
+            if self._step_log is not None:
+                self._step_log.write((stamp_ns / 1e9, self.episode, point.x, point.y, seen,
+                                      math.nan if cross_track is None else cross_track,
+                                      math.nan if progress is None else progress,
+                                      math.nan if laps is None else laps))
+
+    def _start_episode(self) -> None:
+        self.episode += 1
+        if self.config['reset_on_episode']:
+            self.statistics.reset()
+        else:
+            self.statistics.start_episode()
+
+    def publish_diagnostics(self) -> DiagnosticArray:
+        """Publish (and return) the current summary as a DiagnosticArray."""
+        self._process(self._pairer.release_stale())
+        summary = self.statistics.summary()
+        level, message = diagnostic_level(
+            summary, self.config['warn_lost_share'], self.config['error_lost_share'],
+            self.config['warn_moving_share'])
+        values = [KeyValue(key=key, value=format_value(summary[key])) for key in SUMMARY_KEYS]
+        values.append(KeyValue(key='episode', value=str(self.episode)))
+        values.append(KeyValue(key='window_steps', value=str(self.config['window'])))
+        now = self.get_clock().now()
+        array = DiagnosticArray()
+        array.header.stamp = now.to_msg()
+        array.status = [DiagnosticStatus(level=level, name=STATUS_NAME, message=message,
+                                         hardware_id=HARDWARE_ID, values=values)]
+        self._diagnostics.publish(array)
+        if self._summary_log is not None:
+            self._summary_log.write((now.nanoseconds / 1e9, self.episode, ord(level))
+                                    + tuple(summary[key] for key in SUMMARY_KEYS))
+        for output in (self._step_log, self._summary_log):
+            if output is not None:
+                output.flush()
+        return array
+
+    def _close_outputs(self) -> None:
+        for output in self._outputs:
+            output.close()
+        self._outputs = []
+
+    def destroy_node(self) -> None:
+        """Count the samples still waiting for ground truth, then close the files."""
+        self._process(self._pairer.flush())
+        self._close_outputs()
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Run the monitor until Ctrl-C or SIGTERM; a bad setting exits 1 with one error line."""
+    return run_node(NODE_NAME, LineErrorMonitorNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

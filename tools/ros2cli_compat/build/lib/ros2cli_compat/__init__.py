@@ -1,1 +1,0 @@
-"""A ros2cli-compatible ``ros2`` command (placeholder until implemented)."""

@@ -1,0 +1,7 @@
+"""``python -m ros2cli_compat``: the same as the ``ros2`` console script."""
+
+import sys
+
+from ros2cli_compat.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Reusable functions of the verbs (the ros2cli ``api`` modules)."""

@@ -1,0 +1,54 @@
+"""Parsers of option values shared by the verbs (argparse ``type=`` functions, ``--filter``)."""
+
+import argparse
+from typing import Any, Callable, Optional
+
+
+def _number(text: str, parse: Callable[[str], Any], is_valid: Callable[[Any], bool],
+            requirement: str) -> Any:
+    try:
+        value = parse(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'value must be {requirement}') from None
+    if not is_valid(value):
+        raise argparse.ArgumentTypeError(f'value must be {requirement}')
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """Parse a non-negative integer."""
+    return _number(text, int, lambda value: value >= 0, 'non-negative integer')
+
+
+def positive_int(text: str) -> int:
+    """Parse a positive integer."""
+    return _number(text, int, lambda value: value > 0, 'a positive integer')
+
+
+def positive_float(text: str) -> float:
+    """Parse a positive, finite number."""
+    return _number(text, float, lambda value: 0 < value < float('inf'), 'a positive number')
+
+
+def compile_filter(expression: Optional[str]) -> Optional[Callable[[Any], bool]]:
+    """
+    Compile a ``--filter`` Python expression into a predicate of the message ``m``.
+
+    :raises RuntimeError: when the expression is not valid Python; the predicate raises it
+        when the expression fails on a message.
+    """
+    if not expression:
+        return None
+    try:
+        code = compile(expression, '<filter>', 'eval')
+    except SyntaxError as error:
+        raise RuntimeError(f"Invalid filter expression '{expression}': {error.msg}") from None
+
+    def matches(m: Any) -> bool:
+        try:
+            return bool(eval(code, {}, {'m': m}))
+        except Exception as error:
+            raise RuntimeError(
+                f"Filter expression '{expression}' failed: {type(error).__name__}: {error}"
+            ) from None
+    return matches

@@ -1,0 +1,48 @@
+"""Output a list of available topics."""
+
+import argparse
+
+from ros2cli_compat.api.graph import get_topic_names_and_types
+from ros2cli_compat.api.node import add_node_arguments, DirectNode
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``ros2 topic list``."""
+    add_node_arguments(parser)
+    parser.add_argument(
+        '-t', '--show-types', action='store_true',
+        help='Additionally show the topic type')
+    parser.add_argument(
+        '-c', '--count-topics', action='store_true',
+        help='Only display the number of topics discovered')
+    parser.add_argument(
+        '--include-hidden-topics', action='store_true',
+        help='Consider hidden topics as well')
+    parser.add_argument(
+        '-v', '--verbose', action='store_true',
+        help='List full details about each topic')
+
+
+def _print_endpoints(heading: str, topics: list, count_endpoints, noun: str) -> None:
+    print(heading)
+    for name, types in topics:
+        count = count_endpoints(name)
+        if count:
+            print(f" * {name} [{', '.join(types)}] {count} {noun}{'s' if count > 1 else ''}")
+    print()
+
+
+def main(args: argparse.Namespace) -> None:
+    """Print the topics of the graph (sorted), with their types when asked."""
+    with DirectNode(args) as direct:
+        node = direct.node
+        topics = get_topic_names_and_types(node, args.include_hidden_topics)
+        if args.count_topics:
+            print(len(topics))
+        elif args.verbose:
+            _print_endpoints('Published topics:', topics, node.count_publishers, 'publisher')
+            _print_endpoints(
+                'Subscribed topics:', topics, node.count_subscribers, 'subscriber')
+        else:
+            for name, types in topics:
+                print(f"{name} [{', '.join(types)}]" if args.show_types else name)

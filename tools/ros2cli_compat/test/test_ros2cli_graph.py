@@ -1,0 +1,166 @@
+"""
+The graph verbs against a live publisher in another process, compared with the real ros2cli.
+
+Each test runs this package's ``ros2`` as a subprocess on the test's ROS domain while
+``reference_graph.py`` publishes what the reference output was captured from.
+"""
+
+import re
+import time
+
+import pytest
+from ros2cli_support import (load_reference, normalize, read_line, run_ros2,
+                             start_ros2, stop)
+
+# ros2cli ends a verb interrupted by Ctrl-C with exit status signal.SIGINT.
+INTERRUPTED = 2
+WAIT_S = 3.0
+MESSAGE_TIMEOUT_S = 15.0
+
+
+@pytest.mark.parametrize('name', [
+    'echo_string', 'echo_float', 'echo_twist', 'echo_point', 'echo_field', 'echo_image_small',
+    'echo_image_big', 'echo_diagnostics'])
+def test_echo_once_prints_messages_as_ros2cli(reference_graph, name):
+    reference = load_reference(name)
+    result = run_ros2(*reference.arguments)
+    assert result.stderr == ''
+    assert normalize(result.stdout) == normalize(reference.output)
+    assert result.returncode == reference.exit_status
+
+
+@pytest.mark.parametrize('name', [
+    'topic_list', 'topic_list_t', 'topic_info', 'topic_info_v', 'node_list'])
+def test_listing_verbs_print_as_ros2cli(reference_graph, name):
+    reference = load_reference(name)
+    result = run_ros2(*reference.arguments)
+    assert result.stderr == ''
+    assert normalize(result.stdout) == normalize(reference.output)
+    assert result.returncode == reference.exit_status
+
+
+def test_echo_of_an_unknown_topic_without_type_fails_as_ros2cli(reference_graph):
+    reference = load_reference('echo_nonexistent')
+    warning, error = reference.output.splitlines(keepends=True)
+    result = run_ros2(*reference.arguments)
+    assert (result.stdout, result.stderr) == (warning, error)
+    assert result.returncode == reference.exit_status == 1
+
+
+def test_echo_with_a_type_waits_for_a_publisher_and_ends_cleanly_on_ctrl_c(reference_graph):
+    process = start_ros2('topic', 'echo', '/nonexistent', 'std_msgs/msg/String', '--once')
+    time.sleep(WAIT_S)
+    assert process.poll() is None, 'it should still be waiting for a message'
+    result = stop(process)
+    assert result.returncode == INTERRUPTED
+    assert (result.stdout, result.stderr) == ('', '')
+
+
+def _read_lines(process, count: int, timeout: float) -> list:
+    lines = []
+    deadline = time.monotonic() + timeout
+    while len(lines) < count and time.monotonic() < deadline:
+        line = read_line(process, deadline - time.monotonic())
+        if line:
+            lines.append(line)
+    return lines
+
+
+def test_streaming_echo_separates_messages_and_stops_on_ctrl_c(reference_graph):
+    reference = load_reference('echo_stream')
+    process = start_ros2('topic', 'echo', '/chatter')
+    lines = _read_lines(process, 4, MESSAGE_TIMEOUT_S)
+    result = stop(process)
+    assert normalize(''.join(lines)) == normalize(reference.output) * 2
+    numbers = [int(line.split()[-1]) for line in lines[::2]]
+    assert numbers[1] == numbers[0] + 1
+    assert result.returncode == INTERRUPTED
+    assert result.stderr == ''
+
+
+def _number_pattern(match: re.Match) -> str:
+    decimals = len(match.group(1) or '')
+    return r'\d+' + (r'\.\d{%d}' % (decimals - 1) if decimals else '')
+
+
+def line_pattern(reference_line: str) -> re.Pattern:
+    """Return a regex matching lines formatted as ``reference_line`` (same number precision)."""
+    parts = re.split(r'(\d+(?:\.\d+)?)', reference_line)
+    pattern = ''
+    for index, part in enumerate(parts):
+        if index % 2:
+            pattern += _number_pattern(re.match(r'\d+(\.\d+)?', part))
+        else:
+            pattern += re.escape(part)
+    return re.compile(pattern)
+
+
+def test_hz_reports_the_rate_once_a_second_as_ros2cli(reference_graph):
+    reference = load_reference('topic_hz')
+    report_lines = [line for line in reference.output.splitlines(keepends=True)
+                    if not line.startswith('WARNING')]
+    process = start_ros2('topic', 'hz', '/chatter', '--window', '15')
+    lines = _read_lines(process, len(report_lines), MESSAGE_TIMEOUT_S)
+    result = stop(process)
+    assert len(lines) == len(report_lines), result.stderr
+    for line, reference_line in zip(lines, report_lines):
+        assert line_pattern(reference_line).fullmatch(line), (line, reference_line)
+    rates = [float(line.split()[-1]) for line in lines[::2]]
+    assert all(8.0 < rate < 12.0 for rate in rates), rates
+    assert int(lines[-1].split()[-1]) <= 15, 'the window holds at most --window intervals'
+    assert result.returncode == INTERRUPTED
+    assert result.stderr == ''
+
+
+def test_echo_takes_the_best_effort_of_sensor_data_publishers_unless_told_otherwise(
+        reference_graph):
+    adapted = run_ros2('topic', 'echo', '/image_small', '--once', '--field', 'width')
+    assert adapted.stdout == '3\n---\n'
+    reliable = run_ros2('topic', 'echo', '/image_small', '--once', '--field', 'width',
+                        '--qos-reliability', 'reliable', '--timeout', '2')
+    assert (reliable.returncode, reliable.stdout) == (0, ''), \
+        'a reliable subscription cannot receive from a best-effort publisher'
+
+
+def test_echo_reports_an_invalid_field(reference_graph):
+    result = run_ros2('topic', 'echo', '/point', '--once', '--field', 'point.w')
+    assert result.returncode == 1
+    assert result.stderr.startswith("Invalid field 'point.w'")
+    assert 'Traceback' not in result.stderr
+
+
+def test_echo_options_shape_the_yaml(reference_graph):
+    result = run_ros2('topic', 'echo', '/image_big', '--once', '--no-arr', '--no-str')
+    assert "data: '<sequence type: uint8, length: 7056>'\n" in result.stdout
+    assert "encoding: '<string length: <5>>'\n" in result.stdout
+    flow = run_ros2('topic', 'echo', '/image_small', '--once', '-l', '4', '--flow-style')
+    assert flow.stdout.startswith('header:\n  stamp:\n    sec: '), 'mappings stay in block style'
+    assert "\ndata: [0, 1, 2, 3, '...']\n---\n" in flow.stdout
+
+
+def test_pub_once_reaches_a_subscriber_in_another_process(reference_graph):
+    listener = start_ros2('topic', 'echo', '/greeting', 'std_msgs/msg/String', '--once')
+    talker = run_ros2('topic', 'pub', '--once', '/greeting', 'std_msgs/msg/String',
+                      '{data: hi there}')
+    assert talker.returncode == 0, talker.stderr
+    assert talker.stdout.startswith('publisher: beginning loop\n')
+    assert talker.stdout.endswith("\npublishing #1: std_msgs.msg.String(data='hi there')\n\n")
+    received = listener.communicate(timeout=MESSAGE_TIMEOUT_S)
+    assert (listener.returncode, received) == (0, ('data: hi there\n---\n', ''))
+
+
+def test_pub_rejects_values_that_do_not_fit_the_message(reference_graph):
+    result = run_ros2('topic', 'pub', '--once', '/cmd', 'geometry_msgs/msg/Twist',
+                      '{linear: {x: fast}}')
+    assert result.returncode == 1
+    assert result.stderr.startswith("Failed to populate field: 'linear.x'")
+
+
+def test_service_list_and_call_reach_a_trigger_service(reference_graph):
+    listing = run_ros2('service', 'list', '-t')
+    assert '/reset [std_srvs/srv/Trigger]\n' in listing.stdout
+    call = run_ros2('service', 'call', '/reset', 'std_srvs/srv/Trigger')
+    assert call.returncode == 0, call.stderr
+    assert call.stdout.endswith(
+        'requester: making request: std_srvs.srv.Trigger_Request()\n\n'
+        "response:\nstd_srvs.srv.Trigger_Response(success=True, message='reset')\n\n")
