@@ -99,18 +99,19 @@ def motion_errors(sim) -> np.ndarray:
 def bench_rate_sweep(track) -> None:
     print(f'physics rate sweep: worst relative error of distance / turn over 2 s, commands '
           f'{SWEEP_COMMANDS}, 8 headings')
-    chosen = None
+    within = []
     for rate in SWEEP_RATES:
         with FwmrSimulation(track, SimConfig(physics_rate=rate)) as sim:
             errors = motion_errors(sim)
             cost = statistics.mean(timed(lambda: sim.step(0.2, 0.5), 200))
         ok = errors.max() <= SWEEP_TOLERANCE
-        if ok and chosen is None:
-            chosen = rate
+        if ok:
+            within.append(rate)
         print(f'  {rate:6.0f} Hz ({sim.config.substeps:2d} substeps): worst {errors.max():6.1%}, '
               f'mean {errors.mean():5.1%}, step {cost * 1e3:6.3f} ms {"ok" if ok else ""}')
-    print(f'  lowest rate within {SWEEP_TOLERANCE:.0%}: {chosen} Hz '
-          f'(default {SimConfig().physics_rate} Hz)')
+    # Not monotonic: the wheels' friction was tuned at the default rate.
+    print(f'  rates within {SWEEP_TOLERANCE:.0%}: {within} Hz (default '
+          f'{SimConfig().physics_rate} Hz)')
 
 
 def bench_lockstep_ros(seconds: float) -> None:

@@ -13,7 +13,9 @@ from geometry_msgs.msg import PointStamped, Twist, Vector3
 from line_camera.testing import NodeProcess, spin_until
 from nav_msgs.msg import Odometry
 import pytest
+from rcl_interfaces.srv import SetParameters
 import rclpy
+from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
@@ -105,21 +107,46 @@ def test_lockstep_gives_one_new_frame_per_command_never_a_stale_one(controller):
     assert controller.ground_truth[-1].point.y > 0.3
 
 
-def test_reset_mid_episode_restarts_time_and_pose(controller):
+def test_reset_mid_episode_restarts_pose_and_keeps_time_increasing(controller):
     for _ in range(5):
         controller.step(0.2, 0.2)
     moved = controller.odometry[-1].pose.pose.position
     future = controller.reset_client.call_async(Trigger.Request())
     spin_until(controller.node, future.done, 10.0, 'the reset answer')
     assert future.result().success and 'episode 2' in future.result().message
-    # The new episode's first frame was published before the answer: it arrives now at latest.
-    spin_until(controller.node, lambda: controller.last_stamp() == 0, 2.0, 'the frame of t=0')
-    spin_until(controller.node, lambda: stamp_ns(controller.odometry[-1]) == 0, 2.0,
-               'the odometry of t=0')
+    # The new episode's first frame was published before the answer, one period after the
+    # last one (stamps never go back, so no frame is ever mistaken for an older one).
+    first = round(6 * CONTROL_PERIOD * 1e9)
+    spin_until(controller.node, lambda: controller.last_stamp() == first, 2.0,
+               'the first frame of episode 2')
+    spin_until(controller.node, lambda: stamp_ns(controller.odometry[-1]) == first, 2.0,
+               'the odometry of that frame')
     start = controller.odometry[-1].pose.pose.position
     assert abs(start.x - moved.x) + abs(start.y - moved.y) > 0.05
-    assert stamp_ns(controller.step(0.2, 0.0)) == round(CONTROL_PERIOD * 1e9)
+    assert stamp_ns(controller.step(0.2, 0.0)) == round(7 * CONTROL_PERIOD * 1e9)
     assert controller.ground_truth[-1].point.y < 0.05
+
+
+def test_track_seed_and_start_change_at_the_next_reset(controller):
+    parameters = controller.node.create_client(SetParameters, '/fwmr_sim/set_parameters')
+    assert parameters.wait_for_service(timeout_sec=10.0)
+    request = SetParameters.Request(parameters=[
+        Parameter('track', value='oval').to_parameter_msg(),
+        Parameter('seed', value=7).to_parameter_msg(),
+        Parameter('reset_pose', value='random').to_parameter_msg()])
+    future = parameters.call_async(request)
+    spin_until(controller.node, future.done, 10.0, 'the parameter answer')
+    assert all(result.successful for result in future.result().results)
+    future = controller.reset_client.call_async(Trigger.Request())
+    spin_until(controller.node, future.done, 10.0, 'the reset answer')
+    assert "'oval'" in future.result().message and 'random' in future.result().message
+
+    bad = SetParameters.Request(parameters=[
+        Parameter('track', value='no_such_track').to_parameter_msg()])
+    future = parameters.call_async(bad)
+    spin_until(controller.node, future.done, 10.0, 'the parameter answer')
+    result = future.result().results[0]
+    assert not result.successful and 'no_such_track' in result.reason
 
 
 def test_idle_lockstep_republishes_the_last_frame_with_its_stamp(controller):

@@ -11,9 +11,8 @@ import sys
 
 from geometry_msgs.msg import Twist
 from line_camera.image_conversion import image_to_mono, ImageConversionError
+from line_camera.node_runner import run_node
 from line_camera.parameters import declare_parameters
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -90,29 +89,22 @@ class DqnDriveNode(Node):
         self._publish(0.0, 0.0)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run the drive node until Ctrl-C; return 1 on a missing or bad checkpoint."""
-    rclpy.init(args=args)
-    node = None
+def _node_with_policy() -> DqnDriveNode:
+    """Build the node; a missing or unusable checkpoint is a user error (ValueError)."""
     try:
         node = DqnDriveNode()
-        if node.policy is None:
-            print('dqn_drive: no checkpoint given: use --ros-args -p checkpoint:=PATH/last.pt',
-                  file=sys.stderr)
-            return 1
-        rclpy.spin(node)
-    except (CheckpointError, ValueError) as error:
-        print(f'dqn_drive: {error}', file=sys.stderr)
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if rclpy.ok():
-                node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    except CheckpointError as error:
+        raise ValueError(str(error)) from None
+    if node.policy is None:
+        node.destroy_node()
+        raise ValueError('no checkpoint given: use --ros-args -p checkpoint:=RUN_DIR/last.pt')
+    return node
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the drive node until Ctrl-C / SIGTERM (then a zero Twist); 1 on a bad checkpoint."""
+    return run_node(NODE_NAME, _node_with_policy, args=args, on_stop=DqnDriveNode.stop,
+                    summary=__doc__.strip().splitlines()[0], parameters=PARAMETERS)
 
 
 if __name__ == '__main__':

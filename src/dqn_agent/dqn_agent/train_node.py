@@ -53,6 +53,7 @@ NODE_PARAMETERS = {
                                        'each reset', None),
     'progress_period': (0.5, 'Seconds between progress bar updates', (0.05, 60.0)),
 }
+STARTUP_TIMEOUT_S = 60.0
 # Frames of different stamps kept while their other half is on its way.
 MAX_PENDING_FRAMES = 8
 
@@ -102,7 +103,8 @@ class DqnTrainNode(Node):
         self._last_stamp = -1
         self._last_frame_time = time.monotonic()
         self._current_track = None
-        self._reset_future = None
+        # Frames count from the first reset on; earlier ones only tell the stamp to beat.
+        self.started = False
         self.stop_reason: Optional[str] = None
         self.exit_code = 0
         self._cmd_pub = self.create_publisher(Twist, '/cmd_vel', 10)
@@ -154,12 +156,14 @@ class DqnTrainNode(Node):
     def _maybe_decide(self, stamp) -> None:
         stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         frame = self._frames[stamp_ns]
-        if frame.state is None or frame.measurement is None or self.session is None:
+        if frame.state is None or frame.measurement is None:
             return
         for older in [key for key in self._frames if key <= stamp_ns]:
             del self._frames[older]
         self._last_stamp = stamp_ns
         self._last_frame_time = time.monotonic()
+        if not self.started:
+            return  # a frame from before our first reset: only its stamp matters
         if self.session.done:
             self.stop(f'trained {self.session.steps} steps')
             return
@@ -180,25 +184,43 @@ class DqnTrainNode(Node):
         self._cmd_pub.publish(Twist())
 
     # --- episodes -----------------------------------------------------------------------
+    @property
+    def graph_ready(self) -> bool:
+        """Tell whether a frame came through and the simulator's services are up."""
+        return (self._last_stamp >= 0 and self._reset_client.service_is_ready()
+                and self._sim_parameters.service_is_ready())
+
     def begin_episode(self) -> None:
         """Ask the simulator for the session's next episode (track, seed, start pose)."""
+        self.started = True
         plan = self.session.next_episode()
         parameters = [Parameter('seed', value=plan.seed),
                       Parameter('reset_pose', value='random' if plan.random_start else 'start')]
         if plan.track != self._current_track:
             parameters.append(Parameter('track', value=plan.track))
             self._current_track = plan.track
-        if self._sim_parameters.service_is_ready():
-            request = SetParameters.Request(
-                parameters=[parameter.to_parameter_msg() for parameter in parameters])
-            self._sim_parameters.call_async(request)
         self._last_frame_time = time.monotonic()
+        if not self._sim_parameters.service_is_ready():
+            self._request_reset()
+            return
+        request = SetParameters.Request(
+            parameters=[parameter.to_parameter_msg() for parameter in parameters])
+        self._sim_parameters.call_async(request).add_done_callback(self._on_parameters_set)
+
+    def _on_parameters_set(self, future) -> None:
+        for result in future.result().results:
+            if not result.successful:
+                self.stop(f'the simulator refused the episode settings: {result.reason}', 1)
+                return
+        self._request_reset()
+
+    def _request_reset(self) -> None:
         # The reset's first frame has a new stamp: it starts the episode when it arrives, so
         # the response itself is not awaited (it would only add latency).
-        self._reset_future = self._reset_client.call_async(Trigger.Request())
+        self._reset_client.call_async(Trigger.Request())
 
     def _check_stall(self) -> None:
-        if self.session is None or self.stop_reason is not None:
+        if not self.started or self.stop_reason is not None:
             return
         silent = time.monotonic() - self._last_frame_time
         if silent < self.settings['stall_timeout']:
@@ -352,8 +374,15 @@ def main(args=None) -> int:
             supervisor.start(lambda child, code: node.stop(
                 f"child process '{child.spec.name}' ended unexpectedly ({describe_exit(code)}); "
                 f'its log: {child.log_path}', exit_code=1))
-        node.create_timer(node.settings['progress_period'], lambda: bar.show(session))
-        node.begin_episode()
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while not node.graph_ready and node.stop_reason is None and not stop_signal:
+            if time.monotonic() > deadline:
+                node.stop(f'no frame from the graph within {STARTUP_TIMEOUT_S:.0f} s (are '
+                          'fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if node.stop_reason is None and not stop_signal:
+            node.create_timer(node.settings['progress_period'], lambda: bar.show(session))
+            node.begin_episode()
         while rclpy.ok() and node.stop_reason is None and not stop_signal:
             rclpy.spin_once(node, timeout_sec=0.1)
         if stop_signal:

@@ -118,7 +118,8 @@ def load_run_config(run_dir: str | os.PathLike) -> DqnConfig:
 
 def episode_seed(config: DqnConfig, episode: int) -> int:
     """Return the reset seed of ``episode``: a fixed function of the run seed."""
-    return int(np.random.SeedSequence([config.seed, 3, episode]).generate_state(1)[0])
+    # 31 bits: the simulator takes seeds as non-negative int32 ROS parameters.
+    return int(np.random.SeedSequence([config.seed, 3, episode]).generate_state(1)[0] >> 1)
 
 
 class TrainingSession:
@@ -152,14 +153,18 @@ class TrainingSession:
         self._best_average = -math.inf
         self._wall_offset = 0.0
         if resume:
-            self._restore(last)
+            try:
+                self._restore(last)
+            except BaseException:
+                self.agent.close()
+                raise
         self._started = clock()
         self._rate_samples: deque[tuple[float, int]] = deque([(self._started, self.steps)],
                                                              maxlen=30)
         self._episode: _Episode | None = None
         self._last_action = -1
-        self._next_checkpoint = (self.steps // config.checkpoint_interval + 1) \
-            * config.checkpoint_interval
+        self._next_checkpoint = config.checkpoint_interval * (
+            self.steps // config.checkpoint_interval + 1)
         self._csv_path = self.run_dir / 'episodes.csv'
         self._prepare_csv()
         self._writer = None

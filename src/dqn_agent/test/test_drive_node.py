@@ -13,6 +13,7 @@ from dqn_agent.training import TrainingSession
 from geometry_msgs.msg import Twist
 from line_camera.image_conversion import ndarray_to_image
 from line_camera.parameters import load_parameter_file, parameter_defaults
+from line_camera.testing import NodeProcess
 import numpy as np
 import pytest
 import rclpy
@@ -127,3 +128,30 @@ def test_missing_or_corrupt_checkpoint_exits_1_with_a_clear_message(tmp_path, co
     assert result.returncode == 1
     assert message in result.stderr
     assert 'Traceback' not in result.stderr
+
+
+def test_drive_executable_drives_then_stops_with_a_zero_twist(context, checkpoint):
+    helper = rclpy.create_node('drive_process_helper', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(helper)
+    commands = []
+    helper.create_subscription(Twist, '/cmd_vel', commands.append, 10)
+    publisher = helper.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
+    frame = np.full((84, 84), 200, dtype=np.uint8)
+    with NodeProcess('dqn_agent', 'drive', parameters={'checkpoint': str(checkpoint)}) as drive:
+        try:
+            second = 0
+            deadline = time.monotonic() + 30.0
+            while not commands:
+                assert time.monotonic() < deadline, drive.output()
+                second += 1
+                publisher.publish(state_message(frame, second))
+                spin_for(executor, 0.2)
+            assert (commands[0].linear.x, commands[0].angular.z) != (0.0, 0.0)
+            drive.interrupt()
+            assert drive.wait(timeout=20) == 0, drive.output()
+            spin_for(executor, 0.5)
+            assert (commands[-1].linear.x, commands[-1].angular.z) == (0.0, 0.0)
+        finally:
+            executor.shutdown()
+            helper.destroy_node()

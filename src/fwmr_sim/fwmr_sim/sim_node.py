@@ -23,7 +23,7 @@ from dataclasses import fields
 import math
 import sys
 import time
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 from builtin_interfaces.msg import Time
 from fwmr_sim.simulation import FwmrSimulation, SimConfig
@@ -33,6 +33,7 @@ from line_camera.image_conversion import ndarray_to_image
 from line_camera.node_runner import run_node
 from line_camera.parameters import declare_parameters
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
@@ -48,6 +49,8 @@ BASE_FRAME = 'base_link'
 TRACK_FRAME = 'track'
 MODES = ('lockstep', 'realtime')
 RESET_POSES = ('start', 'random')
+# Parameters a running simulator takes; the others are fixed at start-up.
+RUNTIME_PARAMETERS = ('track', 'seed', 'reset_pose', 'use_sim_time')
 # Reliable with room for bursts: every lockstep command and every step's messages count.
 STEP_QOS = QoSProfile(depth=10)
 WARNING_THROTTLE_S = 5.0
@@ -102,9 +105,17 @@ class FwmrSimNode(Node):
         self.reset_pose = values['reset_pose']
         self._cmd_timeout = values['cmd_timeout']
         self._republish_period = values['lockstep_republish_period']
-        config = SimConfig(**{item.name: values[item.name] for item in fields(SimConfig)})
-        track = resolve_track(values['track'])
-        self.sim = FwmrSimulation(track, config)
+        self._config = SimConfig(**{item.name: values[item.name] for item in fields(SimConfig)})
+        config = self._config
+        # One simulation per track, kept: training switches tracks between episodes.
+        self._simulations: Dict[str, FwmrSimulation] = {}
+        self.sim = self._simulation(values['track'])
+        self._next_simulation = self.sim
+        track = self.sim.track
+        self._next_seed: Optional[int] = None
+        # Stamps keep increasing across episodes (the sim time restarts at 0 on reset), so
+        # /clock never jumps back and every frame's stamp is unique.
+        self._episode_time_offset = 0.0
         self.episode = 0
         self._last_messages = ()
         self._last_publish = -math.inf
@@ -128,21 +139,54 @@ class FwmrSimNode(Node):
                               clock=steady)
         else:
             self.create_timer(config.control_period, self._on_realtime_timer, clock=steady)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.start_episode()
         self.get_logger().info(
             f'{self.mode} on track {track.name!r} ({track.length:.2f} m), renderer '
             f'{config.renderer}, {config.image_width}x{config.image_height}, control period '
             f'{config.control_period} s')
 
+    def _simulation(self, track_spec: str) -> FwmrSimulation:
+        """Return the simulation of a track spec, building it the first time."""
+        if track_spec not in self._simulations:
+            self._simulations[track_spec] = FwmrSimulation(resolve_track(track_spec),
+                                                           self._config)
+        return self._simulations[track_spec]
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """Accept ``track``, ``seed`` and ``reset_pose`` changes; they apply at the next reset."""
+        for parameter in parameters:
+            if parameter.name == 'track':
+                try:
+                    self._next_simulation = self._simulation(parameter.value)
+                except ValueError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+            elif parameter.name == 'seed':
+                self._next_seed = int(parameter.value)
+            elif parameter.name == 'reset_pose':
+                if parameter.value not in RESET_POSES:
+                    return SetParametersResult(
+                        successful=False, reason=f'reset_pose must be one of {RESET_POSES}')
+                self.reset_pose = parameter.value
+            elif parameter.name not in RUNTIME_PARAMETERS:
+                return SetParametersResult(
+                    successful=False, reason=f'{parameter.name} can only be set at start-up')
+        return SetParametersResult(successful=True)
+
     def start_episode(self) -> str:
         """Reset the simulation per ``reset_pose``, publish the first frame; describe it."""
-        self.sim.reset(random_start=self.reset_pose == 'random')
+        if self.episode > 0:
+            self._episode_time_offset += self.sim.sim_time + self._config.control_period
+        self.sim = self._next_simulation
+        self.sim.reset(seed=self._next_seed, random_start=self.reset_pose == 'random')
+        self._next_seed = None
         self.episode += 1
         self._latest_command = (0.0, 0.0)
         self._latest_command_time = -math.inf
         self._publish_step()
         x, y, yaw = self.sim.pose
-        return (f'episode {self.episode} at the {self.reset_pose} pose x={x:.3f} m '
+        return (f'episode {self.episode} on {self.sim.track.name!r} at the {self.reset_pose} '
+                f'pose x={x:.3f} m '
                 f'y={y:.3f} m yaw={yaw:.3f} rad')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
@@ -179,7 +223,7 @@ class FwmrSimNode(Node):
 
     def _publish_step(self) -> None:
         """Publish the current step's messages, all stamped with the sim time."""
-        stamp = stamp_of(self.sim.sim_time)
+        stamp = stamp_of(self._episode_time_offset + self.sim.sim_time)
         frame = self.sim.render()
         state = self.sim.body_state()
         truth = self.sim.ground_truth()
@@ -226,10 +270,9 @@ class FwmrSimNode(Node):
 
     def destroy_node(self) -> None:
         """Close the simulation with the node."""
-        sim = getattr(self, 'sim', None)
-        if sim is not None:
+        for sim in getattr(self, '_simulations', {}).values():
             sim.close()
-            self.sim = None
+        self._simulations = {}
         super().destroy_node()
 
 

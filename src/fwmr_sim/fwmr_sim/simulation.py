@@ -4,8 +4,10 @@ The simulator core: the four-wheel robot with its camera on a track, in PyBullet
 One :class:`FwmrSimulation` owns one PyBullet physics server (``BulletClient`` in DIRECT mode,
 never the module-global client), so any number of simulations run side by side in a process.
 A control step advances exactly ``control_period`` seconds of physics in equal substeps; the
-default 50 Hz physics rate (5 substeps of 20 ms) is the lowest rate at which the robot's motion
-stays within 3 % of the commanded Twist (``benchmarks/sim_benchmark.py`` sweeps it).
+default 50 Hz physics rate (5 substeps of 20 ms) was chosen by measurement: it is the rate, and
+the fewest substeps, at which the robot's motion stays within 3 % of the commanded Twist (40 Hz:
+3.5 %, 20 Hz: 5 %; faster rates scrub more in place: 60 Hz 3.6 %, 240 Hz 5.9 %; the wheels'
+friction is tuned for 50 Hz; ``benchmarks/sim_benchmark.py`` sweeps it).
 Everything that is random (the start pose, the floor's appearance) comes from one
 ``numpy.random.Generator`` per instance, seeded by ``SimConfig.seed`` or ``reset(seed=...)``;
 same seed and same commands give a bit-identical trajectory.
@@ -78,7 +80,7 @@ class SimConfig:
     floor_resolution: float = _parameter(
         0.002, 'metres per pixel of the floor raster the camera sees', 0.0005, 0.02)
     randomize_floor: bool = _parameter(
-        False, "give the floor a new random appearance (brightness, noise, line shade) at "
+        False, 'give the floor a new random appearance (brightness, noise, line shade) at '
         "every reset; renderer 'fast' only")
     seed: int = _parameter(
         0, 'seed of the random start poses and floor appearances', 0, 2**31 - 1)

@@ -131,12 +131,15 @@ def test_reset_answers_after_the_first_frame_of_the_new_episode(lockstep):
     lockstep.spin_until(future.done, 'the reset answer')
     assert future.result().success
     assert 'episode 2' in future.result().message and 'start' in future.result().message
-    lockstep.spin_until(lambda: stamp_s(lockstep.images()[-1]) == 0.0, 'the new first frame')
+    # Stamps go on increasing across episodes: the new first frame is one period later.
+    lockstep.spin_until(lambda: stamp_s(lockstep.images()[-1]) == pytest.approx(0.4),
+                        'the new first frame')
     start = lockstep.sim.sim.track.start
-    lockstep.spin_until(lambda: stamp_s(lockstep.received['odom'][-1]) == 0.0, 'the new odom')
+    lockstep.spin_until(lambda: stamp_s(lockstep.received['odom'][-1]) == pytest.approx(0.4),
+                        'the new odom')
     position = lockstep.received['odom'][-1].pose.pose.position
     assert (position.x, position.y) == pytest.approx(start[:2], abs=1e-5)
-    assert stamp_s(lockstep.step(0.0, 0.0)) == pytest.approx(0.1)
+    assert stamp_s(lockstep.step(0.0, 0.0)) == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize('command', [(math.nan, 0.0), (0.0, math.inf)])

@@ -116,7 +116,7 @@ class NodeProcess:
 
     def __init__(self, package: str, executable: str, arguments: Sequence[str] = (),
                  parameters: Optional[dict] = None, log_dir: Optional[Path] = None,
-                 env: Optional[dict] = None):
+                 env: Optional[dict] = None, preexec: Optional[Callable[[], None]] = None):
         self.name = f'{package}/{executable}'
         command = [str(find_executable(package, executable)), *arguments]
         if parameters:
@@ -130,7 +130,8 @@ class NodeProcess:
         self.command = command
         self.process = subprocess.Popen(
             command, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            env={**os.environ, 'PYTHONUNBUFFERED': '1', **(env or {})}, start_new_session=True)
+            env={**os.environ, 'PYTHONUNBUFFERED': '1', **(env or {})}, start_new_session=True,
+            preexec_fn=preexec)
 
     @property
     def pid(self) -> int:

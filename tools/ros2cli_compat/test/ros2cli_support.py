@@ -101,6 +101,16 @@ def read_line(process: subprocess.Popen, timeout: float) -> str:
     return process.stdout.readline() if ready else ''
 
 
+def finish(process: subprocess.Popen, timeout: float = COMMAND_TIMEOUT_S
+           ) -> subprocess.CompletedProcess:
+    """Wait for a process to end (interrupt it after ``timeout``); return status and output."""
+    try:
+        stdout, stderr = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return stop(process)
+    return subprocess.CompletedProcess(process.args, process.returncode, stdout, stderr)
+
+
 def stop(process: subprocess.Popen, timeout: float = 10.0) -> subprocess.CompletedProcess:
     """Interrupt a process as Ctrl-C does (SIGKILL if it hangs); return its status and output."""
     if process.poll() is None:

@@ -9,31 +9,37 @@ import re
 import time
 
 import pytest
-from ros2cli_support import (load_reference, normalize, read_line, run_ros2,
-                             start_ros2, stop)
+from ros2cli_support import (finish, load_reference, normalize, read_line, run_ros2, start_ros2,
+                             stop)
 
 # ros2cli ends a verb interrupted by Ctrl-C with exit status signal.SIGINT.
 INTERRUPTED = 2
 WAIT_S = 3.0
 MESSAGE_TIMEOUT_S = 15.0
+ECHO_REFERENCES = ['echo_string', 'echo_float', 'echo_twist', 'echo_point', 'echo_field',
+                   'echo_image_small', 'echo_image_big', 'echo_diagnostics']
+LISTING_REFERENCES = ['topic_list', 'topic_list_t', 'topic_info', 'topic_info_v', 'node_list']
 
 
-@pytest.mark.parametrize('name', [
-    'echo_string', 'echo_float', 'echo_twist', 'echo_point', 'echo_field', 'echo_image_small',
-    'echo_image_big', 'echo_diagnostics'])
-def test_echo_once_prints_messages_as_ros2cli(reference_graph, name):
-    reference = load_reference(name)
-    result = run_ros2(*reference.arguments)
+@pytest.fixture(scope='module')
+def reference_runs(reference_graph):
+    """Run the reference commands, all at once (most of their time is discovery)."""
+    processes = {name: start_ros2(*load_reference(name).arguments)
+                 for name in ECHO_REFERENCES + LISTING_REFERENCES}
+    return {name: finish(process) for name, process in processes.items()}
+
+
+@pytest.mark.parametrize('name', ECHO_REFERENCES)
+def test_echo_once_prints_messages_as_ros2cli(reference_runs, name):
+    reference, result = load_reference(name), reference_runs[name]
     assert result.stderr == ''
     assert normalize(result.stdout) == normalize(reference.output)
     assert result.returncode == reference.exit_status
 
 
-@pytest.mark.parametrize('name', [
-    'topic_list', 'topic_list_t', 'topic_info', 'topic_info_v', 'node_list'])
-def test_listing_verbs_print_as_ros2cli(reference_graph, name):
-    reference = load_reference(name)
-    result = run_ros2(*reference.arguments)
+@pytest.mark.parametrize('name', LISTING_REFERENCES)
+def test_listing_verbs_print_as_ros2cli(reference_runs, name):
+    reference, result = load_reference(name), reference_runs[name]
     assert result.stderr == ''
     assert normalize(result.stdout) == normalize(reference.output)
     assert result.returncode == reference.exit_status

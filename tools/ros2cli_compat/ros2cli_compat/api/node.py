@@ -29,7 +29,9 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
 
 def sees_other_nodes(node: Any) -> bool:
     """Tell whether discovery has found any node besides ``node`` itself."""
-    return len(node.get_node_names_and_namespaces()) > 1 or node.count_publishers('/rosout') > 1
+    # Node names come with the ros_discovery_info topic, after the endpoints of that node's
+    # participant: once they are here, so are its topics.
+    return len(node.get_node_names_and_namespaces()) > 1
 
 
 class DirectNode:

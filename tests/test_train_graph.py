@@ -1,0 +1,126 @@
+"""
+``ros2 run dqn_agent train`` through a real ROS graph: separate processes, real DDS.
+
+Covers training for a few hundred steps (loss changes, checkpoint and logs written), a child
+killed with SIGKILL mid-run (the run ends cleanly naming it, the checkpoint is intact, and
+``--resume`` continues from it), and Ctrl-C saving before exit.
+"""
+
+import csv
+import math
+import os
+from pathlib import Path
+import signal
+import time
+
+from dqn_agent.checkpoint import load_checkpoint
+from line_camera.testing import clean_stale_shm, NodeProcess, wait_for
+import pytest
+
+# Small enough for a test, large enough that updates run: 64 warm-up steps, then one batch of
+# 32 every 4 steps.
+QUICK = {
+    'learning_starts': 64,
+    'replay_capacity': 2000,
+    'epsilon_decay_steps': 200,
+    'checkpoint_interval': 100,
+    'max_episode_steps': 150,
+    'target_update_interval': 10,
+}
+
+
+def start_train(run_dir: Path, total_steps: int, *extra: str, preexec=None,
+                **parameters) -> NodeProcess:
+    """Start the training supervisor for ``total_steps`` steps into ``run_dir``."""
+    return NodeProcess('dqn_agent', 'train', ['--run-dir', str(run_dir), '--no-progress', *extra],
+                       parameters={**QUICK, 'total_steps': total_steps, **parameters},
+                       log_dir=run_dir.parent / f'{run_dir.name}_logs', preexec=preexec)
+
+
+def episode_rows(run_dir: Path) -> list:
+    """Return the rows of the run's episodes.csv (empty before the first episode ends)."""
+    path = run_dir / 'episodes.csv'
+    if not path.exists():
+        return []
+    with path.open(newline='') as handle:
+        return list(csv.DictReader(handle))
+
+
+def child_pids(pid: int) -> dict:
+    """Return ``{executable name: pid}`` of the direct children of ``pid``."""
+    children = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        for child in (task / 'children').read_text().split():
+            cmdline = Path(f'/proc/{child}/cmdline').read_bytes().split(b'\0')
+            if len(cmdline) > 1:
+                children[Path(cmdline[1].decode()).name] = int(child)
+    return children
+
+
+@pytest.fixture(autouse=True)
+def _no_stale_shm():
+    yield
+    clean_stale_shm()
+
+
+def test_trains_a_few_hundred_steps_through_dds(tmp_path):
+    run_dir = tmp_path / 'run'
+    train = start_train(run_dir, 400)
+    code = train.wait(timeout=240)
+    output = train.output()
+    assert code == 0, output
+    rows = episode_rows(run_dir)
+    assert rows, output
+    assert int(rows[-1]['total_steps']) <= 400
+    losses = {row['loss'] for row in rows if row['loss'] and math.isfinite(float(row['loss']))}
+    assert len(losses) >= 2, f'the loss never changed: {losses}'
+    checkpoint = load_checkpoint(run_dir / 'last.pt')
+    assert checkpoint['agent']['steps'] == 400
+    assert (run_dir / 'monitor.csv').stat().st_size > 0
+    assert any((run_dir / 'tensorboard').iterdir())
+    assert 'checkpoint saved' in output
+
+
+@pytest.mark.parametrize('victim', ['fwmr_sim', 'line_camera', 'monitor'])
+def test_killed_child_ends_the_run_with_a_checkpoint_and_resume_continues(tmp_path, victim):
+    run_dir = tmp_path / 'run'
+    train = start_train(run_dir, 100_000)
+    try:
+        wait_for(lambda: len(episode_rows(run_dir)) >= 2 or not train.is_running(), 120,
+                 what='two training episodes')
+        assert train.is_running(), train.output()
+        os.kill(child_pids(train.pid)[victim], signal.SIGKILL)
+        code = train.wait(timeout=60)
+    finally:
+        train.stop()
+    output = train.output()
+    assert code == 1, output
+    assert 'ended unexpectedly (killed by SIGKILL)' in output and victim in output, output
+    saved = load_checkpoint(run_dir / 'last.pt')['agent']['steps']
+    assert saved > 0
+
+    resumed = start_train(run_dir, saved + 150, '--resume', str(run_dir))
+    code = resumed.wait(timeout=240)
+    assert code == 0, resumed.output()
+    assert f'resumed at step {saved}' in resumed.output()
+    assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] == saved + 150
+
+
+def test_ctrl_c_saves_before_exiting(tmp_path):
+    run_dir = tmp_path / 'run'
+    train = start_train(run_dir, 100_000)
+    try:
+        wait_for(lambda: len(episode_rows(run_dir)) >= 1 or not train.is_running(), 120,
+                 what='a training episode')
+        assert train.is_running(), train.output()
+        train.interrupt()
+        time.sleep(0.05)
+        train.interrupt()  # an impatient second Ctrl-C must not break the save
+        code = train.wait(timeout=60)
+    finally:
+        train.stop()
+    output = train.output()
+    assert code == 0, output
+    assert 'stopped by SIGINT' in output
+    assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] > 0
+    assert not list(run_dir.glob('*.tmp*')), 'a temporary checkpoint file was left behind'
