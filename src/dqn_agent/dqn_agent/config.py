@@ -70,8 +70,8 @@ class DqnConfig:
                                        'minutes at ~100 steps/s on 2 cores)', 1, 10**9)
     gamma: float = _param(0.99, 'Discount factor of future rewards', 0.0, 1.0)
     learning_rate: float = _param(1e-4, 'Adam learning rate', 1e-7, 1.0)
-    adam_eps: float = _param(1.5e-4, 'Adam epsilon (Dopamine / Rainbow value, steadier than '
-                                     '1e-8 with bootstrapped targets)', 1e-10, 1.0)
+    adam_eps: float = _param(1.5e-4, 'Adam epsilon (the Rainbow / Dopamine value for DQN on '
+                                     'images)', 1e-10, 1.0)
     batch_size: int = _param(32, "Transitions per update (the paper's batch_size)", 1, 4096)
     replay_capacity: int = _param(100_000, 'Replay ring size in frames (84x84 uint8: '
                                            '7 kB each, 100k = 0.7 GB)', 100, 10**7)

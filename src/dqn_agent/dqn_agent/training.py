@@ -211,6 +211,7 @@ class TrainingSession:
             return self._command(self.agent.begin_episode(state))
         episode = self._episode
         episode.steps += 1
+        episode.forward_actions += self.actions[self._last_action].linear_x > 0.0
         outcome = self.rules.judge(self._last_action, float(measurement.error_px),
                                    bool(measurement.seen), episode.steps)
         episode.reward += outcome.reward
@@ -240,8 +241,6 @@ class TrainingSession:
 
     def _command(self, action: int) -> Decision:
         self._last_action = action
-        if self.actions[action].linear_x > 0.0:
-            self._episode.forward_actions += 1
         chosen = self.actions[action]
         return Decision(action, chosen.linear_x, chosen.angular_z, False)
 

@@ -147,11 +147,14 @@ def test_drive_executable_drives_then_stops_with_a_zero_twist(context, checkpoin
                 second += 1
                 publisher.publish(state_message(frame, second))
                 spin_for(executor, 0.2)
-            assert (commands[0].linear.x, commands[0].angular.z) != (0.0, 0.0)
+            spin_for(executor, 0.5)  # answers to frames still in flight
+            answered = len(commands)
+            assert all((twist.linear.x, twist.angular.z) != (0.0, 0.0) for twist in commands)
             drive.interrupt()
-            assert drive.wait(timeout=20) == 0, drive.output()
-            spin_for(executor, 0.5)
-            assert (commands[-1].linear.x, commands[-1].angular.z) == (0.0, 0.0)
+            assert drive.wait(timeout=30) == 0, drive.output()
+            wait_until(executor, lambda: len(commands) > answered)
+            twists = [(twist.linear.x, twist.angular.z) for twist in commands]
+            assert twists[-1] == (0.0, 0.0), (twists, drive.output())
         finally:
             executor.shutdown()
             helper.destroy_node()

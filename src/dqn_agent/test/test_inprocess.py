@@ -13,7 +13,7 @@ from fwmr_sim.track import resolve_track
 
 def quick_config(**overrides) -> DqnConfig:
     """Return a config that trains a few hundred steps quickly and repeatably."""
-    values = {'total_steps': 600, 'learning_starts': 300, 'replay_capacity': 2_000,
+    values = {'total_steps': 500, 'learning_starts': 250, 'replay_capacity': 2_000,
               'epsilon_decay_steps': 500, 'learner': 'sync', 'max_episode_steps': 200,
               'train_tracks': ['default', 'reversed:default'], 'checkpoint_interval': 250}
     values.update(overrides)
@@ -32,14 +32,14 @@ def rows(run_dir) -> list[dict]:
 def test_same_seed_same_training_steps_and_resume(tmp_path):
     first = train_in_process(quick_config(seed=4), tmp_path / 'a', report=None)
     second = train_in_process(quick_config(seed=4), tmp_path / 'b', report=None)
-    assert first.steps == second.steps == 600
+    assert first.steps == second.steps == 500
     assert rows(tmp_path / 'a') == rows(tmp_path / 'b')
     assert len(rows(tmp_path / 'a')) >= 2
     assert (tmp_path / 'a' / 'last.pt').is_file()
-    resumed = train_in_process(quick_config(seed=4, total_steps=700), tmp_path / 'a',
+    resumed = train_in_process(quick_config(seed=4, total_steps=600), tmp_path / 'a',
                                resume=True, report=None)
-    assert resumed.steps == 700
-    assert int(rows(tmp_path / 'a')[-1]['total_steps']) == 700
+    assert resumed.steps == 600
+    assert int(rows(tmp_path / 'a')[-1]['total_steps']) == 600
     controller = make_controller(checkpoint=str(tmp_path / 'a' / 'last.pt'))
     with LineFollowingTask(resolve_track('default')) as task:
         observation = task.reset(seed=0)

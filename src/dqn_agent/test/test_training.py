@@ -78,7 +78,7 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path):
     toy = ToyLine(0)
     rules = EpisodeRules('corrected', PAPER_ACTIONS, config.max_episode_steps)
     expected_rewards, episode_reward, episode_steps, previous = [], 0.0, 0, None
-    ends = []
+    ends, forward_shares, forward = [], [], 0
     for _ in range(600):
         if not session.in_episode:
             toy.reset()
@@ -89,10 +89,12 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path):
             outcome = rules.judge(previous, measurement.error_px, measurement.seen,
                                   episode_steps)
             episode_reward += outcome.reward
+            forward += previous == 1
         if decision.episode_over:
             expected_rewards.append(episode_reward)
             ends.append((episode_steps, outcome.terminated, outcome.truncated))
-            episode_reward, episode_steps, previous = 0.0, 0, None
+            forward_shares.append(forward / episode_steps)
+            episode_reward, episode_steps, previous, forward = 0.0, 0, None, 0
             assert decision.reason
         else:
             previous = decision.action_index
@@ -104,8 +106,8 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path):
     rows = read_csv(tmp_path / 'run' / 'episodes.csv')
     assert tuple(rows[0]) == CSV_COLUMNS
     assert len(rows) == len(expected_rewards) == session.episodes > 5
-    for number, (row, reward, (length, terminated, truncated)) in enumerate(
-            zip(rows, expected_rewards, ends)):
+    for number, (row, reward, (length, terminated, truncated), share) in enumerate(
+            zip(rows, expected_rewards, ends, forward_shares)):
         assert int(row['episode']) == number
         assert float(row['reward']) == pytest.approx(reward, abs=1e-4)
         assert int(row['n_step']) == length
@@ -114,7 +116,7 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path):
         assert int(row['terminated']) + int(row['truncated']) == 1
         assert float(row['average_reward']) == pytest.approx(
             np.mean(expected_rewards[max(0, number - 99):number + 1]), abs=1e-3)
-        assert 0.0 <= float(row['forward_share']) <= 1.0
+        assert float(row['forward_share']) == pytest.approx(share, abs=1e-5)
         if truncated:
             assert length == config.max_episode_steps
     assert any(truncated for _, _, truncated in ends)

@@ -22,24 +22,25 @@ LISTING_REFERENCES = ['topic_list', 'topic_list_t', 'topic_info', 'topic_info_v'
 
 
 @pytest.fixture(scope='module')
-def reference_runs(reference_graph):
-    """Run the reference commands, all at once (most of their time is discovery)."""
-    processes = {name: start_ros2(*load_reference(name).arguments)
-                 for name in ECHO_REFERENCES + LISTING_REFERENCES}
+def echo_runs(reference_graph):
+    """Run the reference echo commands, all at once (most of their time is discovery)."""
+    processes = {name: start_ros2(*load_reference(name).arguments) for name in ECHO_REFERENCES}
     return {name: finish(process) for name, process in processes.items()}
 
 
 @pytest.mark.parametrize('name', ECHO_REFERENCES)
-def test_echo_once_prints_messages_as_ros2cli(reference_runs, name):
-    reference, result = load_reference(name), reference_runs[name]
+def test_echo_once_prints_messages_as_ros2cli(echo_runs, name):
+    reference, result = load_reference(name), echo_runs[name]
     assert result.stderr == ''
     assert normalize(result.stdout) == normalize(reference.output)
     assert result.returncode == reference.exit_status
 
 
 @pytest.mark.parametrize('name', LISTING_REFERENCES)
-def test_listing_verbs_print_as_ros2cli(reference_runs, name):
-    reference, result = load_reference(name), reference_runs[name]
+def test_listing_verbs_print_as_ros2cli(reference_graph, name):
+    # One at a time: the graph must hold the reference publisher only.
+    reference = load_reference(name)
+    result = run_ros2(*reference.arguments)
     assert result.stderr == ''
     assert normalize(result.stdout) == normalize(reference.output)
     assert result.returncode == reference.exit_status

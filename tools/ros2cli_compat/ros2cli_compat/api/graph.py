@@ -6,8 +6,7 @@ import time
 from typing import Any, List, Optional, Tuple
 
 from ros2cli_compat.api.interfaces import get_message
-
-POLL_PERIOD_S = 0.1
+from ros2cli_compat.api.node import POLL_PERIOD_S
 
 
 def is_hidden_name(name: str) -> bool:

@@ -11,6 +11,9 @@ DEFAULT_SPIN_TIME_S = 0.5
 # then show up only with their next periodic announcement (every 3 s). Until this much time
 # has passed a command keeps waiting for a graph that still looks empty or lacks its topic.
 DISCOVERY_TIMEOUT_S = 3.5
+# A participant's endpoints can arrive in several batches: the graph counts as discovered once
+# it has not changed for this long.
+GRAPH_SETTLE_S = 0.3
 POLL_PERIOD_S = 0.1
 
 
@@ -28,10 +31,18 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def sees_other_nodes(node: Any) -> bool:
-    """Tell whether discovery has found any node besides ``node`` itself."""
+    """Tell whether discovery has found a node besides ``node`` and hidden (command) nodes."""
     # Node names come with the ros_discovery_info topic, after the endpoints of that node's
     # participant: once they are here, so are its topics.
-    return len(node.get_node_names_and_namespaces()) > 1
+    own = (node.get_name(), node.get_namespace())
+    return any((name, namespace) != own and not name.startswith('_')
+               for name, namespace in node.get_node_names_and_namespaces())
+
+
+def _graph_snapshot(node: Any) -> tuple:
+    return (sorted(node.get_node_names_and_namespaces()),
+            sorted((name, tuple(types)) for name, types in node.get_topic_names_and_types()),
+            sorted((name, tuple(types)) for name, types in node.get_service_names_and_types()))
 
 
 class DirectNode:
@@ -39,10 +50,10 @@ class DirectNode:
     A context manager that starts rclpy, creates a hidden node and waits for discovery.
 
     The node (attribute ``node``) is named ``_ros2cli_<pid>`` (hidden, as ros2cli's) unless
-    ``node_name`` is given. Discovery runs for ``--spin-time``, and on while no other node is
-    seen (if ``wait_for_other_nodes``), up to ``discovery_deadline`` (a ``time.monotonic()``
-    value) that look-ups of a missing topic also wait for. On leaving, the node is destroyed
-    and rclpy shut down.
+    ``node_name`` is given. Discovery runs for ``--spin-time``, and on (if
+    ``wait_for_other_nodes``) while no other node is seen or the graph is still changing, up to
+    ``discovery_deadline`` (a ``time.monotonic()`` value) that look-ups of a missing topic also
+    wait for. On leaving, the node is destroyed and rclpy shut down.
     """
 
     def __init__(self, args: argparse.Namespace, node_name: Optional[str] = None,
@@ -59,16 +70,17 @@ class DirectNode:
         started = time.monotonic()
         spin_time = getattr(args, 'spin_time', DEFAULT_SPIN_TIME_S)
         self.discovery_deadline = started + max(spin_time, DISCOVERY_TIMEOUT_S)
-        self._spin_until(started + spin_time)
-        while wait_for_other_nodes and not sees_other_nodes(self.node) \
-                and time.monotonic() < self.discovery_deadline:
-            self._spin_until(min(time.monotonic() + POLL_PERIOD_S, self.discovery_deadline))
-
-    def _spin_until(self, deadline: float) -> None:
-        import rclpy
-
-        while rclpy.ok() and (remaining := deadline - time.monotonic()) > 0:
-            rclpy.spin_once(self.node, timeout_sec=remaining)
+        snapshot, changed = None, started
+        while rclpy.ok():
+            now = time.monotonic()
+            current = _graph_snapshot(self.node)
+            if current != snapshot:
+                snapshot, changed = current, now
+            if now >= started + spin_time and (
+                    not wait_for_other_nodes or now >= self.discovery_deadline
+                    or (sees_other_nodes(self.node) and now - changed >= GRAPH_SETTLE_S)):
+                break
+            rclpy.spin_once(self.node, timeout_sec=POLL_PERIOD_S)
 
     def __enter__(self) -> 'DirectNode':
         return self
