@@ -4,7 +4,7 @@
 dqn_agent:
   ros__parameters:
     seed: 0
-    total_steps: 120000
+    total_steps: 200000
     gamma: 0.99
     learning_rate: 0.0001
     adam_eps: 0.00015
@@ -39,4 +39,4 @@ dqn_agent:
     save_replay: false
     torch_threads: 1
     learner: thread
-    bf16_autocast: false
+    bf16_autocast: true

@@ -15,6 +15,7 @@ this mode are not bit-for-bit repeatable (when a copy lands depends on timing); 
 
 from dataclasses import dataclass
 import math
+import sys
 import threading
 
 from line_camera.actions import action_set, mirror_action_index
@@ -27,6 +28,16 @@ from .network import QNetwork
 from .replay import Batch, FrameStack, ReplayBuffer
 
 MAX_UPDATE_BACKLOG = 2
+# The acting thread must get the GIL back quickly from the learner thread: the default 5 ms
+# switch interval would add up to 5 ms to a lockstep round trip of about 6 ms.
+LEARNER_SWITCH_INTERVAL_S = 0.0005
+
+
+def bf16_supported(device: torch.device) -> bool:
+    """Tell whether bfloat16 autocast is computed natively (not emulated) on ``device``."""
+    if device.type == 'cuda':
+        return torch.cuda.is_bf16_supported()
+    return device.type == 'cpu' and torch.ops.mkldnn._is_mkldnn_bf16_supported()
 
 
 def mirror_map_of(action_set_name: str) -> list[int]:
@@ -68,6 +79,7 @@ class _Learner:
         self.mirror_map = mirror_map
         self.mirror_rng = np.random.default_rng([config.seed, 2])
         self.device = device
+        self.bf16 = config.bf16_autocast and bf16_supported(device)
         self.stats = AgentStats()
 
     def _tensors(self, batch: Batch) -> tuple[torch.Tensor, ...]:
@@ -90,7 +102,7 @@ class _Learner:
             batch = self.replay.sample(self.config.batch_size)
         states, actions, returns, next_states, discounts = self._tensors(batch)
         with torch.autocast(self.device.type, dtype=torch.bfloat16,
-                            enabled=self.config.bf16_autocast):
+                            enabled=self.bf16):
             q_values = self.net(states).gather(1, actions[:, None]).squeeze(1).float()
             with torch.no_grad():
                 next_target_q = self.target(next_states).float()
@@ -146,6 +158,7 @@ class _ThreadSchedule:
         self.stopping = False
         self.error: BaseException | None = None
         self.thread = threading.Thread(target=self._run, name='dqn-learner', daemon=True)
+        sys.setswitchinterval(LEARNER_SWITCH_INTERVAL_S)
         self.thread.start()
 
     def _run(self) -> None:

@@ -66,8 +66,9 @@ class DqnConfig:
 
     seed: int = _param(0, 'Seed of network init, exploration, replay sampling and episode '
                           'plans: same seed and settings give the same run', 0, 2**31 - 1)
-    total_steps: int = _param(120_000, 'Environment steps to train for (measured: about 20 '
-                                       'minutes at ~100 steps/s on 2 cores)', 1, 10**9)
+    total_steps: int = _param(200_000, 'Environment steps to train for (measured: about 23 '
+                                       'minutes at ~147 steps/s through the ROS graph on 2 '
+                                       'cores)', 1, 10**9)
     gamma: float = _param(0.99, 'Discount factor of future rewards', 0.0, 1.0)
     learning_rate: float = _param(1e-4, 'Adam learning rate', 1e-7, 1.0)
     adam_eps: float = _param(1.5e-4, 'Adam epsilon (the Rainbow / Dopamine value for DQN on '
@@ -121,8 +122,10 @@ class DqnConfig:
     learner: str = _param('thread', 'sync = updates inline (deterministic), thread = '
                                     'updates in a background thread overlapped with acting',
                           choices=LEARNERS)
-    bf16_autocast: bool = _param(False, 'Run updates under bfloat16 autocast (fast only on '
-                                        'CPUs with AVX512-BF16 / AMX)')
+    bf16_autocast: bool = _param(True, 'Run updates under bfloat16 autocast where the CPU '
+                                       'computes bf16 natively (AVX512-BF16 / AMX; measured '
+                                       '13 ms instead of 23 ms per update here); elsewhere '
+                                       'updates stay fp32')
 
     def validate(self) -> 'DqnConfig':
         """Raise ConfigError when a value has a wrong type or is out of range."""

@@ -24,6 +24,7 @@ from typing import Optional
 
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import image_to_mono, ImageConversionError
+from line_camera.node_runner import make_executor
 from line_camera.parameters import declare_parameters
 from line_camera.perception import LineMeasurement
 from rcl_interfaces.srv import SetParameters
@@ -374,17 +375,19 @@ def main(args=None) -> int:
             supervisor.start(lambda child, code: node.stop(
                 f"child process '{child.spec.name}' ended unexpectedly ({describe_exit(code)}); "
                 f'its log: {child.log_path}', exit_code=1))
+        executor = make_executor()
+        executor.add_node(node)
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
         while not node.graph_ready and node.stop_reason is None and not stop_signal:
             if time.monotonic() > deadline:
                 node.stop(f'no frame from the graph within {STARTUP_TIMEOUT_S:.0f} s (are '
                           'fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
         if node.stop_reason is None and not stop_signal:
             node.create_timer(node.settings['progress_period'], lambda: bar.show(session))
             node.begin_episode()
         while rclpy.ok() and node.stop_reason is None and not stop_signal:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
         if stop_signal:
             node.stop(f'stopped by {signal.Signals(stop_signal[0]).name}')
         node.publish_stop()

@@ -9,6 +9,7 @@ turned into the same, and the executor spins in short slices so the interrupt is
 valid, the node is destroyed and the context shut down.
 """
 
+import os
 import signal
 import sys
 from typing import Callable, Optional, Sequence
@@ -16,12 +17,29 @@ from typing import Callable, Optional, Sequence
 from line_camera.parameters import ParameterTable
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 SPIN_SLICE_S = 0.1
+# 'events' (default) or 'single': see make_executor.
+EXECUTOR_VARIABLE = 'LINE_FOLLOW_EXECUTOR'
+
+
+def make_executor() -> Executor:
+    """
+    Return the executor every node of the workspace spins in.
+
+    rclpy's EventsExecutor dispatches from C++ instead of rebuilding a wait set in Python for
+    every message; in the lockstep training graph that cut the simulator's, perception's and
+    the monitor's CPU per step enough to matter on 2 cores (see benchmarks/). Set
+    ``LINE_FOLLOW_EXECUTOR=single`` to fall back to the SingleThreadedExecutor.
+    """
+    if os.environ.get(EXECUTOR_VARIABLE, 'events') == 'single':
+        return SingleThreadedExecutor()
+    return EventsExecutor()
 
 
 def _interrupt(signum, frame) -> None:
@@ -61,7 +79,7 @@ def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequenc
         except (ValueError, ParameterException) as error:
             print(f'{name}: error: {error}', file=sys.stderr)
             return 1
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_SLICE_S)
