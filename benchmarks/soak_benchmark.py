@@ -7,7 +7,9 @@ ROS domain, samples the resident memory (VmRSS) of every process of the run ever
 ``--period`` s, and prints the samples and, per process, the growth over the second half of the
 run: memory that levels off shows a growth near zero there.
 
-    python benchmarks/soak_benchmark.py --minutes 20
+    python benchmarks/soak_benchmark.py --minutes 20 [--preset paper]
+
+The run is stopped with SIGINT at the end, so it also leaves a checkpoint to evaluate.
 """
 
 import argparse
@@ -16,18 +18,7 @@ import sys
 import tempfile
 import time
 
-from line_camera.testing import isolate_ros_graph, NodeProcess
-
-
-def process_tree(pid: int) -> dict:
-    """Return ``{name: pid}`` of a process and its direct children."""
-    tree = {'train': pid}
-    for task in Path(f'/proc/{pid}/task').iterdir():
-        for child in (task / 'children').read_text().split():
-            cmdline = Path(f'/proc/{child}/cmdline').read_bytes().split(b'\0')
-            if len(cmdline) > 1:
-                tree[Path(cmdline[1].decode()).name] = int(child)
-    return tree
+from line_camera.testing import child_processes, isolate_ros_graph, NodeProcess
 
 
 def resident_mib(pid: int) -> float:
@@ -47,16 +38,18 @@ def main(argv=None) -> int:
     parser.add_argument('--minutes', type=float, default=20.0)
     parser.add_argument('--period', type=float, default=15.0, help='seconds between samples')
     parser.add_argument('--run-dir', type=Path, default=None)
+    parser.add_argument('--preset', default='default', help='training preset (default, paper)')
     args = parser.parse_args(argv)
     isolate_ros_graph()
     run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix='soak_')) / 'run'
-    train = NodeProcess('dqn_agent', 'train', ['--run-dir', str(run_dir), '--no-progress'],
+    train = NodeProcess('dqn_agent', 'train', ['--run-dir', str(run_dir), '--no-progress',
+                                               '--preset', args.preset],
                         parameters={'total_steps': 10**8}, log_dir=run_dir.parent)
     samples = []
     started = time.monotonic()
     try:
         time.sleep(10.0)
-        tree = process_tree(train.pid)
+        tree = {'train': train.pid, **child_processes(train.pid)}
         print('minute  ' + '  '.join(f'{name:>18}' for name in tree))
         while time.monotonic() - started < args.minutes * 60.0 and train.is_running():
             row = {name: resident_mib(pid) for name, pid in tree.items()}

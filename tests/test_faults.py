@@ -20,7 +20,7 @@ from dqn_agent.checkpoint import load_checkpoint
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import ndarray_to_image
 from line_camera.synthetic import line_frame, vertical_line
-from line_camera.testing import clean_stale_shm, NodeProcess, spin_until, wait_for
+from line_camera.testing import NodeProcess, spin_until, wait_for
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -32,16 +32,6 @@ from test_train_graph import start_train
 
 MAX_LINEAR = 0.3
 MAX_ANGULAR = 1.0
-
-
-@pytest.fixture
-def ros_node():
-    rclpy.init()
-    node = rclpy.create_node('fault_tester')
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
-    clean_stale_shm()
 
 
 def resident_kib(pid: int) -> int:

@@ -9,7 +9,6 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from line_camera.testing import NodeProcess, spin_until
 import pytest
-import rclpy
 
 # A stand-alone process publishing a known sequence on /line_error and the ground truth:
 # 10 frames, errors -90, -70, ..., 90 px with every fourth frame lost, progress 0.02 m per
@@ -54,15 +53,6 @@ except (KeyboardInterrupt, ExternalShutdownException):
 
 
 @pytest.fixture
-def listener():
-    rclpy.init()
-    node = rclpy.create_node('monitor_graph_listener')
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
-
-
-@pytest.fixture
 def publisher_process(tmp_path):
     log = open(tmp_path / 'publisher.log', 'wb')
     process = subprocess.Popen([sys.executable, '-c', PUBLISHER], stdout=log,
@@ -82,16 +72,16 @@ def _values(array):
     return {item.key: item.value for item in array.status[0].values}
 
 
-def test_monitor_process_reports_a_publisher_process(listener, tmp_path, request):
+def test_monitor_process_reports_a_publisher_process(ros_node, tmp_path, request):
     received = []
-    listener.create_subscription(DiagnosticArray, '/diagnostics', received.append, 10)
+    ros_node.create_subscription(DiagnosticArray, '/diagnostics', received.append, 10)
     steps_csv = tmp_path / 'steps.csv'
     with NodeProcess('line_error_monitor', 'monitor', log_dir=tmp_path,
                      parameters={'publish_period': 0.2, 'csv_path': str(steps_csv)}) as monitor:
-        spin_until(listener, lambda: received, 20.0, 'first /diagnostics from the monitor')
+        spin_until(ros_node, lambda: received, 20.0, 'first /diagnostics from the monitor')
         assert _values(received[-1])['steps'] == '0'
         request.getfixturevalue('publisher_process')
-        spin_until(listener, lambda: _values(received[-1])['steps'] == '10', 20.0,
+        spin_until(ros_node, lambda: _values(received[-1])['steps'] == '10', 20.0,
                    '/diagnostics counting 10 steps')
         assert monitor.is_running(), monitor.output()
     assert monitor.process.returncode == 0, monitor.output()

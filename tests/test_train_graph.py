@@ -14,7 +14,7 @@ import signal
 import time
 
 from dqn_agent.checkpoint import load_checkpoint
-from line_camera.testing import clean_stale_shm, NodeProcess, wait_for
+from line_camera.testing import child_processes, clean_stale_shm, NodeProcess, wait_for
 import pytest
 
 # Small enough for a test, large enough that updates run: 64 warm-up steps, then one batch of
@@ -44,17 +44,6 @@ def episode_rows(run_dir: Path) -> list:
         return []
     with path.open(newline='') as handle:
         return list(csv.DictReader(handle))
-
-
-def child_pids(pid: int) -> dict:
-    """Return ``{executable name: pid}`` of the direct children of ``pid``."""
-    children = {}
-    for task in Path(f'/proc/{pid}/task').iterdir():
-        for child in (task / 'children').read_text().split():
-            cmdline = Path(f'/proc/{child}/cmdline').read_bytes().split(b'\0')
-            if len(cmdline) > 1:
-                children[Path(cmdline[1].decode()).name] = int(child)
-    return children
 
 
 @pytest.fixture(autouse=True)
@@ -89,7 +78,7 @@ def test_killed_child_ends_the_run_with_a_checkpoint_and_resume_continues(tmp_pa
         wait_for(lambda: len(episode_rows(run_dir)) >= 2 or not train.is_running(), 120,
                  what='two training episodes')
         assert train.is_running(), train.output()
-        os.kill(child_pids(train.pid)[victim], signal.SIGKILL)
+        os.kill(child_processes(train.pid)[victim], signal.SIGKILL)
         code = train.wait(timeout=60)
     finally:
         train.stop()

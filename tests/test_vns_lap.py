@@ -12,8 +12,6 @@ import subprocess
 
 from geometry_msgs.msg import PointStamped
 from line_camera.testing import NodeProcess, spin_until
-import pytest
-import rclpy
 from rclpy.qos import QoSProfile
 
 # One lap of the default track (11.9 m) takes ~790 control periods of 0.1 s sim time; through
@@ -28,32 +26,22 @@ def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-@pytest.fixture
-def listener():
-    """Yield a node in the default context (``testing.spin_until`` spins that one)."""
-    rclpy.init()
-    node = rclpy.create_node('vns_lap_listener')
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
-
-
-def test_vns_follower_laps_the_default_track(listener, tmp_path):
+def test_vns_follower_laps_the_default_track(ros_node, tmp_path):
     truth, errors = [], []
-    listener.create_subscription(PointStamped, '/ground_truth/track_error', truth.append,
+    ros_node.create_subscription(PointStamped, '/ground_truth/track_error', truth.append,
                                  STEP_QOS)
-    listener.create_subscription(PointStamped, '/line_error', errors.append, STEP_QOS)
+    ros_node.create_subscription(PointStamped, '/line_error', errors.append, STEP_QOS)
     processes = [NodeProcess('fwmr_sim', 'fwmr_sim', log_dir=tmp_path,
                              parameters={'mode': 'lockstep', 'track': 'default'})]
     try:
         # The simulator repeats its first step until answered: once the listener has it, the
-        # listener misses no step of the episode.
-        spin_until(listener, lambda: truth, START_TIMEOUT_S, 'the first ground truth')
+        # ros_node misses no step of the episode.
+        spin_until(ros_node, lambda: truth, START_TIMEOUT_S, 'the first ground truth')
         for executable in ('line_camera', 'vns_follower'):
             processes.append(NodeProcess('line_camera', executable, log_dir=tmp_path,
                                          parameters={'use_sim_time': True}))
-        spin_until(listener, lambda: len(errors) > 10, START_TIMEOUT_S, 'the robot moving')
-        spin_until(listener, lambda: truth and truth[-1].point.z >= 1.0, LAP_TIMEOUT_S,
+        spin_until(ros_node, lambda: len(errors) > 10, START_TIMEOUT_S, 'the robot moving')
+        spin_until(ros_node, lambda: truth and truth[-1].point.z >= 1.0, LAP_TIMEOUT_S,
                    'one full lap')
         echo = subprocess.run(
             [shutil.which('ros2') or 'ros2', 'topic', 'echo', '/line_error', '--once'],

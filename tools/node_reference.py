@@ -74,14 +74,16 @@ def describe_node(executable: str, target: str) -> str:
         if doc:
             lines += [doc[0], '']
         rows = []
-        for kind, endpoints in (('publishes', node.publishers), ('subscribes', node.subscriptions)):
-            for endpoint in endpoints:
+        endpoints = (('publishes', node.publishers), ('subscribes', node.subscriptions))
+        for kind, group in endpoints:
+            for endpoint in group:
                 if endpoint.topic_name not in IMPLICIT_TOPICS:
                     rows.append(f'| {kind} | `{endpoint.topic_name}` | '
                                 f'`{_type_name(endpoint.msg_type)}` |')
         for service in node.services:
             if service.srv_name.rsplit('/', 1)[-1] not in IMPLICIT_SERVICES:
-                rows.append(f'| service | `{service.srv_name}` | `{_type_name(service.srv_type)}` |')
+                rows.append(f'| service | `{service.srv_name}` | '
+                            f'`{_type_name(service.srv_type)}` |')
         for client in node.clients:
             rows.append(f'| calls | `{client.srv_name}` | `{_type_name(client.srv_type)}` |')
         if rows:

@@ -5,3 +5,6 @@ dqn_drive:
     device: cpu
     torch_threads: 1
     episode_gap_s: 1.0
+    start_graph: true
+    track: default
+    mode: realtime

@@ -27,6 +27,16 @@ class CheckpointError(RuntimeError):
     """A checkpoint is missing, unreadable, of another format, or does not fit."""
 
 
+class CheckpointWriteError(CheckpointError):
+    """A checkpoint could not be written; the previous one at that path is untouched."""
+
+    def __init__(self, path: Path, error: BaseException):
+        super().__init__(
+            f'cannot write checkpoint {path}: {error}. The previous checkpoint there (if any) '
+            f'is intact; free disk space or fix the permissions of {path.parent}, then '
+            'continue with --resume')
+
+
 def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     """
     Write ``payload`` to ``path`` atomically.
@@ -36,17 +46,23 @@ def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     one.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle = tempfile.NamedTemporaryFile(dir=path.parent, prefix=f'.{path.name}.',
-                                         suffix='.tmp', delete=False)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle = tempfile.NamedTemporaryFile(dir=path.parent, prefix=f'.{path.name}.',
+                                             suffix='.tmp', delete=False)
+    except OSError as error:
+        raise CheckpointWriteError(path, error) from None
     try:
         with handle:
             torch.save({'format': FORMAT, 'format_version': FORMAT_VERSION, **payload}, handle)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(handle.name, path)
-    except BaseException:
+    except BaseException as error:
         Path(handle.name).unlink(missing_ok=True)
+        # torch reports a failed write (full disk, file size limit) as a RuntimeError
+        if isinstance(error, (OSError, RuntimeError)):
+            raise CheckpointWriteError(path, error) from None
         raise
     directory = os.open(path.parent, os.O_RDONLY)
     try:

@@ -5,9 +5,18 @@ Subscribes the DQN state ``/line_camera/state`` (mono8 84x84) and answers every 
 stamp exactly once with a Twist, which is what the simulator's lockstep mode needs. A frame
 whose stamp goes back in time, or comes after a gap, starts a new episode (the frame stack is
 refilled). A missing or unusable checkpoint is a clear error and exit code 1.
+
+Unless ``start_graph`` is false it also starts, as child processes, the simulator on ``track``
+(in ``mode``: ``realtime`` to watch, ``lockstep`` to run as fast as the computer allows) and
+line_camera, so one command drives a checkpoint on any built-in, seeded or YAML track; a child
+that dies ends the drive with exit code 1.
 """
 
+import os
+from pathlib import Path
+import signal
 import sys
+import tempfile
 
 from geometry_msgs.msg import Twist
 from line_camera.image_conversion import image_to_mono, ImageConversionError
@@ -20,6 +29,7 @@ import torch
 
 from .checkpoint import CheckpointError
 from .policy import GreedyPolicy
+from .supervisor import ChildSpec, describe_exit, GraphSupervisor
 
 NODE_NAME = 'dqn_drive'
 # name: (default, description, (low, high) or None)
@@ -29,6 +39,11 @@ PARAMETERS = {
     'torch_threads': (1, 'torch intra-op threads', (1, 64)),
     'episode_gap_s': (1.0, 'A frame this much later than the previous one (or earlier) '
                            'starts a new episode', (0.0, 3600.0)),
+    'start_graph': (True, 'Start fwmr_sim and line_camera as child processes (false: drive '
+                          'a graph that is already running)', None),
+    'track': ('default', "Track of the started simulator: a built-in name, 'seed:N' or a "
+                         "track YAML path, optionally prefixed 'reversed:'", None),
+    'mode': ('realtime', "Mode of the started simulator: 'realtime' or 'lockstep'", None),
 }
 
 
@@ -50,9 +65,30 @@ class DqnDriveNode(Node):
                                    f'{", ".join(self.policy.names)})')
         self._episode_gap_ns = int(values['episode_gap_s'] * 1e9)
         self._last_stamp_ns: int | None = None
-        self._cmd_pub = self.create_publisher(Twist, '/cmd_vel', 10)
-        self.create_subscription(Image, '/line_camera/state', self._on_state,
+        self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
+        self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
+        self.supervisor: GraphSupervisor | None = None
+        self.child_failure = ''
+        if values['start_graph'] and self.policy is not None:
+            self._start_graph(values['track'], values['mode'])
+
+    def _start_graph(self, track: str, mode: str) -> None:
+        log_dir = Path(tempfile.mkdtemp(prefix='dqn_drive_'))
+        self.supervisor = GraphSupervisor([
+            ChildSpec('fwmr_sim', 'fwmr_sim', 'fwmr_sim', {'track': track, 'mode': mode}),
+            ChildSpec('line_camera', 'line_camera', 'line_camera',
+                      {'use_sim_time': mode == 'lockstep'}),
+        ], log_dir)
+        self.supervisor.start(self._on_child_exit)
+        self.get_logger().info(f'started fwmr_sim ({mode}, track {track!r}) and line_camera; '
+                               f'their logs: {log_dir}')
+
+    def _on_child_exit(self, child, code: int) -> None:
+        self.child_failure = (f"child process '{child.spec.name}' ended unexpectedly "
+                              f'({describe_exit(code)}); its log: {child.log_path}')
+        self.get_logger().error(self.child_failure)
+        os.kill(os.getpid(), signal.SIGTERM)
 
     def _on_state(self, msg: Image) -> None:
         if self.policy is None:
@@ -85,8 +121,10 @@ class DqnDriveNode(Node):
         self._cmd_pub.publish(twist)
 
     def stop(self) -> None:
-        """Send a zero Twist so the robot does not keep the last command."""
+        """Send a zero Twist so the robot does not keep the last command; stop the children."""
         self._publish(0.0, 0.0)
+        if self.supervisor is not None:
+            self.supervisor.stop()
 
 
 def _node_with_policy() -> DqnDriveNode:
@@ -102,9 +140,16 @@ def _node_with_policy() -> DqnDriveNode:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the drive node until Ctrl-C / SIGTERM (then a zero Twist); 1 on a bad checkpoint."""
-    return run_node(NODE_NAME, _node_with_policy, args=args, on_stop=DqnDriveNode.stop,
+    """Drive until Ctrl-C / SIGTERM (then a zero Twist); 1 on a bad checkpoint or dead child."""
+    failures = []
+
+    def stop(node: DqnDriveNode) -> None:
+        node.stop()
+        failures.append(node.child_failure)
+
+    code = run_node(NODE_NAME, _node_with_policy, args=args, on_stop=stop,
                     summary=__doc__.strip().splitlines()[0], parameters=PARAMETERS)
+    return 1 if any(failures) else code
 
 
 if __name__ == '__main__':

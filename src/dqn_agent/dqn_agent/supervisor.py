@@ -18,6 +18,8 @@ import threading
 import time
 from typing import Callable, IO, Optional, Sequence
 
+from line_camera.parameters import parameter_text
+
 PR_SET_PDEATHSIG = 1
 
 
@@ -72,17 +74,6 @@ class ChildSpec:
         for key, value in self.parameters.items():
             command += ['-p', f'{key}:={parameter_text(value)}']
         return command
-
-
-def parameter_text(value) -> str:
-    """Render a parameter value as ``--ros-args -p`` reads it (YAML)."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, (list, tuple)):
-        return '[' + ','.join(parameter_text(item) for item in value) + ']'
-    if isinstance(value, str):
-        return "''" if value == '' else value
-    return repr(value)
 
 
 class ChildProcess:

@@ -48,10 +48,10 @@ RUNS_DIR = Path('runs')
 NODE_PARAMETERS = {
     'stall_timeout': (5.0, 'Seconds without a new frame before the episode is cut off and the '
                            'simulator reset', (0.1, 3600.0)),
-    'reset_service': (f'/{SIM_NODE}/reset', 'std_srvs/Trigger service that starts an episode',
+    'reset_service': (f'{SIM_NODE}/reset', 'std_srvs/Trigger service that starts an episode',
                       None),
-    'simulator_node': (f'/{SIM_NODE}', 'Node whose track and seed parameters are set before '
-                                       'each reset', None),
+    'simulator_node': (SIM_NODE, 'Node whose track and seed parameters are set before each '
+                       'reset', None),
     'progress_period': (0.5, 'Seconds between progress bar updates', (0.05, 60.0)),
 }
 STARTUP_TIMEOUT_S = 60.0
@@ -108,11 +108,11 @@ class DqnTrainNode(Node):
         self.started = False
         self.stop_reason: Optional[str] = None
         self.exit_code = 0
-        self._cmd_pub = self.create_publisher(Twist, '/cmd_vel', 10)
-        self.create_subscription(Image, '/line_camera/state', self._on_state,
+        self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
+        self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
-        self.create_subscription(PointStamped, '/line_error', self._on_error, 10)
-        self.create_subscription(PointStamped, '/ground_truth/track_error',
+        self.create_subscription(PointStamped, 'line_error', self._on_error, 10)
+        self.create_subscription(PointStamped, 'ground_truth/track_error',
                                  self._on_ground_truth, 10)
         self._reset_client = self.create_client(Trigger, self.settings['reset_service'])
         self._sim_parameters = self.create_client(
@@ -254,7 +254,9 @@ def _parse_arguments(argv) -> argparse.Namespace:
     parser.add_argument('--resume', nargs='?', const='latest', metavar='RUN_DIR',
                         help='continue a run (default: the newest under runs/)')
     parser.add_argument('--preset', choices=sorted(PRESETS), default='default',
-                        help="'paper' reproduces the paper exactly; 'default' is corrected")
+                        help="'paper' reproduces the paper exactly; 'default' is the corrected "
+                             'setup (precision reward, Double DQN, Huber, 3-step returns, '
+                             'random starts, both directions)')
     parser.add_argument('--attach', action='store_true',
                         help='train against a graph that is already running (start no children)')
     parser.add_argument('--record', action='store_true',
@@ -390,7 +392,6 @@ def main(args=None) -> int:
             executor.spin_once(timeout_sec=0.1)
         if stop_signal:
             node.stop(f'stopped by {signal.Signals(stop_signal[0]).name}')
-        node.publish_stop()
         path = session.save()
         bar.message(f'{node.stop_reason}; checkpoint saved: {path} (step {session.steps}, '
                     f'{session.episodes} episodes)')
@@ -401,6 +402,8 @@ def main(args=None) -> int:
         bar.message(f'error: {error}')
         return 1
     finally:
+        if node is not None and rclpy.ok():
+            node.publish_stop()
         if supervisor is not None:
             supervisor.stop()
         if session is not None:

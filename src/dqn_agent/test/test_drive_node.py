@@ -65,7 +65,8 @@ def state_message(values: np.ndarray, seconds: int) -> Image:
 
 def test_answers_each_frame_once_with_the_greedy_command(context, checkpoint):
     node = DqnDriveNode(context=context, parameter_overrides=[
-        rclpy.parameter.Parameter('checkpoint', value=str(checkpoint))])
+        rclpy.parameter.Parameter('checkpoint', value=str(checkpoint)),
+        rclpy.parameter.Parameter('start_graph', value=False)])
     helper = rclpy.create_node('drive_test_helper', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -138,7 +139,8 @@ def test_drive_executable_drives_then_stops_with_a_zero_twist(context, checkpoin
     helper.create_subscription(Twist, '/cmd_vel', commands.append, 10)
     publisher = helper.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
     frame = np.full((84, 84), 200, dtype=np.uint8)
-    with NodeProcess('dqn_agent', 'drive', parameters={'checkpoint': str(checkpoint)}) as drive:
+    with NodeProcess('dqn_agent', 'drive', parameters={'checkpoint': str(checkpoint),
+                                                       'start_graph': False}) as drive:
         try:
             second = 0
             deadline = time.monotonic() + 30.0

@@ -124,13 +124,13 @@ class FwmrSimNode(Node):
 
         self._publishers = [
             self.create_publisher(ClockMsg, '/clock', STEP_QOS),
-            self.create_publisher(Odometry, '/odom', STEP_QOS),
-            self.create_publisher(PointStamped, '/ground_truth/track_error', STEP_QOS),
-            self.create_publisher(CameraInfo, '/camera/camera_info', qos_profile_sensor_data),
-            self.create_publisher(Image, '/camera/image_raw', qos_profile_sensor_data),
+            self.create_publisher(Odometry, 'odom', STEP_QOS),
+            self.create_publisher(PointStamped, 'ground_truth/track_error', STEP_QOS),
+            self.create_publisher(CameraInfo, 'camera/camera_info', qos_profile_sensor_data),
+            self.create_publisher(Image, 'camera/image_raw', qos_profile_sensor_data),
         ]
         self._camera_info = self._make_camera_info()
-        self.create_subscription(Twist, '/cmd_vel', self._on_cmd_vel, STEP_QOS)
+        self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, STEP_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         # Wall-clock timers: the node is the clock, so they must not wait on sim time.
         steady = Clock(clock_type=ClockType.STEADY_TIME)

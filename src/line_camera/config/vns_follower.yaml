@@ -11,4 +11,4 @@ vns_follower:
     gain: 0.02
     slowdown_px: 120.0
     stall_timeout: 5.0
-    reset_service: /fwmr_sim/reset
+    reset_service: fwmr_sim/reset

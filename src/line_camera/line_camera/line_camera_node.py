@@ -35,11 +35,11 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 NODE_NAME = 'line_camera'
-IMAGE_TOPIC = '/camera/image_raw'
-LINE_ERROR_TOPIC = '/line_error'
-MOMENT_ERROR_TOPIC = '/line_camera/moment_error'
-STATE_TOPIC = '/line_camera/state'
-DEBUG_TOPIC = '/line_camera/debug_image'
+IMAGE_TOPIC = 'camera/image_raw'
+LINE_ERROR_TOPIC = 'line_error'
+MOMENT_ERROR_TOPIC = 'line_camera/moment_error'
+STATE_TOPIC = 'line_camera/state'
+DEBUG_TOPIC = 'line_camera/debug_image'
 ERROR_QOS = QoSProfile(depth=10)
 
 _PERCEPTION = PerceptionConfig()

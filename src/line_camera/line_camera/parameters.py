@@ -44,6 +44,17 @@ def parameter_defaults(table: ParameterTable) -> dict:
     return {name: default for name, (default, _, _) in table.items()}
 
 
+def parameter_text(value: Any) -> str:
+    """Render a parameter value the way ``--ros-args -p name:=value`` reads it (YAML)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(parameter_text(item) for item in value) + ']'
+    if isinstance(value, str):
+        return "''" if value == '' else value
+    return repr(value)
+
+
 def load_parameter_file(path, node_name: str) -> dict:
     """Return the ``ros__parameters`` of ``node_name`` from a ROS parameters YAML file."""
     import yaml

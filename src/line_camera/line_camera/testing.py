@@ -23,6 +23,9 @@ import tempfile
 import time
 from typing import Callable, Optional, Sequence
 
+from line_camera.parameters import parameter_text
+import pytest
+
 LOCK_DIR = Path(tempfile.gettempdir()) / 'line_follow_dqn_ros_domains'
 DOMAIN_IDS = range(1, 101)
 SHM_DIR = Path('/dev/shm')
@@ -70,6 +73,33 @@ def pytest_configure(config) -> None:
 def pytest_report_header(config) -> str:
     """Show the domain in the pytest header, to find a run's traffic when debugging."""
     return f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} (localhost only)"
+
+
+@pytest.fixture
+def ros_node():
+    """Yield an rclpy node in the default context; clean up the graph's leftovers after."""
+    import rclpy
+
+    rclpy.init()
+    node = rclpy.create_node('test_peer')
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+    clean_stale_shm()
+
+
+def child_processes(pid: int) -> dict:
+    """Return ``{executable name: pid}`` of the direct children of process ``pid``."""
+    children = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        for child in (task / 'children').read_text().split():
+            try:
+                cmdline = Path(f'/proc/{child}/cmdline').read_bytes().split(b'\0')
+            except OSError:
+                continue  # it ended meanwhile
+            if len(cmdline) > 1:
+                children[Path(cmdline[1].decode()).name] = int(child)
+    return children
 
 
 def find_executable(package: str, executable: str) -> Path:
@@ -122,7 +152,7 @@ class NodeProcess:
         if parameters:
             command.append('--ros-args')
             for key, value in parameters.items():
-                command += ['-p', f'{key}:={_parameter_text(value)}']
+                command += ['-p', f'{key}:={parameter_text(value)}']
         log_dir = Path(log_dir or tempfile.mkdtemp(prefix='node_logs_'))
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / f'{package}_{executable}.log'
@@ -205,16 +235,6 @@ def spin_until(node, condition: Callable[[], bool], timeout: float,
         rclpy.spin_once(node, timeout_sec=0.05)
     if not condition():
         raise TimeoutError(f'{what} not met within {timeout:.1f} s')
-
-
-def _parameter_text(value) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, (list, tuple)):
-        return '[' + ','.join(_parameter_text(item) for item in value) + ']'
-    if isinstance(value, str):
-        return value if value else "''"
-    return repr(value)
 
 
 if __name__ == '__main__':

@@ -26,7 +26,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 NODE_NAME = 'vns_follower'
-CMD_VEL_TOPIC = '/cmd_vel'
+CMD_VEL_TOPIC = 'cmd_vel'
 MODES = ('discrete', 'continuous')
 STOP_ACK_TIMEOUT_S = 1.0
 TOPIC_OF_FEATURE = {'moment': MOMENT_ERROR_TOPIC, 'rect': LINE_ERROR_TOPIC}
@@ -48,7 +48,7 @@ PARAMETERS = {
                     '|error| (px)', (1.0, 10_000.0)),
     'stall_timeout': (5.0, 'call reset_service after this long without a new frame (s, wall '
                       'clock); 0 = never', (0.0, 3600.0)),
-    'reset_service': ('/fwmr_sim/reset', 'std_srvs/Trigger service that restarts the episode',
+    'reset_service': ('fwmr_sim/reset', 'std_srvs/Trigger service that restarts the episode',
                       None),
 }
 

@@ -6,43 +6,32 @@ import time
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.testing import find_executable, NodeProcess, spin_until
 import pytest
-import rclpy
 
 START_TIMEOUT_S = 20.0
 
 
-@pytest.fixture
-def peer():
-    """Yield a node in the default context (``testing.spin_until`` spins that one)."""
-    rclpy.init()
-    node = rclpy.create_node('executables_test_peer')
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
-
-
-def test_vns_follower_answers_and_stops_the_robot_on_ctrl_c(peer, tmp_path):
+def test_vns_follower_answers_and_stops_the_robot_on_ctrl_c(ros_node, tmp_path):
     commands = []
-    peer.create_subscription(Twist, '/cmd_vel', commands.append, 10)
-    errors = peer.create_publisher(PointStamped, '/line_camera/moment_error', 10)
+    ros_node.create_subscription(Twist, '/cmd_vel', commands.append, 10)
+    errors = ros_node.create_publisher(PointStamped, '/line_camera/moment_error', 10)
     with NodeProcess('line_camera', 'vns_follower', log_dir=tmp_path) as follower:
-        spin_until(peer, lambda: errors.get_subscription_count() > 0, START_TIMEOUT_S,
+        spin_until(ros_node, lambda: errors.get_subscription_count() > 0, START_TIMEOUT_S,
                    'vns_follower subscribed')
         msg = PointStamped()
         msg.header.stamp.sec = 1
         msg.point.x, msg.point.y, msg.point.z = 100.0, 340.0, 1.0
         errors.publish(msg)
-        spin_until(peer, lambda: commands, 5.0, 'a command')
+        spin_until(ros_node, lambda: commands, 5.0, 'a command')
         assert (commands[0].linear.x, commands[0].angular.z) == (0.0, -0.5)
         assert follower.stop(timeout=5.0) == 0
-        spin_until(peer, lambda: len(commands) == 2, 5.0, 'the zero Twist')
+        spin_until(ros_node, lambda: len(commands) == 2, 5.0, 'the zero Twist')
     assert (commands[1].linear.x, commands[1].angular.z) == (0.0, 0.0)
     assert 'Traceback' not in follower.log_path.read_text()
 
 
-def test_line_camera_ends_cleanly_on_sigterm(peer, tmp_path):
+def test_line_camera_ends_cleanly_on_sigterm(ros_node, tmp_path):
     with NodeProcess('line_camera', 'line_camera', log_dir=tmp_path) as camera:
-        spin_until(peer, lambda: peer.count_publishers('/line_error') > 0, START_TIMEOUT_S,
+        spin_until(ros_node, lambda: ros_node.count_publishers('/line_error') > 0, START_TIMEOUT_S,
                    'line_camera started')
         started = time.monotonic()
         camera.process.terminate()

@@ -27,14 +27,14 @@ from sensor_msgs.msg import Image
 NODE_NAME = 'line_error_monitor'
 STATUS_NAME = 'line_error_monitor: tracking'
 HARDWARE_ID = 'sim'
-LINE_ERROR_TOPIC = '/line_error'
-GROUND_TRUTH_TOPIC = '/ground_truth/track_error'
-IMAGE_TOPIC = '/camera/image_raw'
+LINE_ERROR_TOPIC = 'line_error'
+GROUND_TRUTH_TOPIC = 'ground_truth/track_error'
+IMAGE_TOPIC = 'camera/image_raw'
 RECORDED_TOPICS = {
     IMAGE_TOPIC: Image,
     LINE_ERROR_TOPIC: PointStamped,
-    '/cmd_vel': Twist,
-    '/odom': Odometry,
+    'cmd_vel': Twist,
+    'odom': Odometry,
     GROUND_TRUTH_TOPIC: PointStamped,
 }
 STEP_COLUMNS = ('stamp_s', 'episode', 'error_px', 'setpoint_px', 'seen', 'cross_track_m',
@@ -172,7 +172,8 @@ class LineErrorMonitorNode(Node):
         path = self.config['record_path']
         if not path:
             return None
-        topics = {topic: f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+        topics = {self.resolve_topic_name(topic):
+                  f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
                   for topic, msg_type in RECORDED_TOPICS.items()}
         try:
             recorder = McapRecorder(path, topics)
@@ -186,8 +187,10 @@ class LineErrorMonitorNode(Node):
         return recorder
 
     def _recording_callback(self, topic: str):
+        resolved = self.resolve_topic_name(topic)
+
         def record(data: bytes) -> None:
-            self.recorder.write(topic, data, self.get_clock().now().nanoseconds)
+            self.recorder.write(resolved, data, self.get_clock().now().nanoseconds)
         return record
 
     def _on_line_error(self, msg: PointStamped) -> None:
