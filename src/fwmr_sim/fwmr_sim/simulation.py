@@ -19,12 +19,11 @@ import tempfile
 from typing import Optional, Tuple
 
 from fwmr_sim import robot
-from fwmr_sim.quiet_pybullet import pybullet
+from fwmr_sim.quiet_pybullet import direct_client, pybullet
 from fwmr_sim.rendering import (CameraModel, CameraPose, floor_visual_shape, FloorTexture,
                                 make_renderer, RENDERERS)
 from fwmr_sim.track import randomize_floor, Track
 import numpy as np
-from pybullet_utils.bullet_client import BulletClient
 
 GRAVITY = 9.81
 # Seconds the robot settles on its wheels when the world is built, before the rest state is saved.
@@ -155,7 +154,7 @@ class FwmrSimulation:
         self.config = config or SimConfig()
         self.camera = self.config.camera_model()
         self._work_dir = tempfile.TemporaryDirectory(prefix='fwmr_sim_')
-        self._client = BulletClient(connection_mode=pybullet.DIRECT)
+        self._client = direct_client()
         try:
             self._build_world()
         except BaseException:

@@ -78,9 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
         'Evaluate line-following controllers in lockstep with fixed seeds and write the '
         "paper's Table 4 (extended), Figures 9 and 10 and results.csv into a directory."))
     parser.add_argument('--controller', action='append', metavar='NAME[:k=v,...]',
-                        help='controller plugin to evaluate (repeatable); default: vns, plus '
-                             'dqn when --checkpoint is given')
-    parser.add_argument('--checkpoint', help='DQN checkpoint for the default dqn controller')
+                        help='controller plugin to evaluate (repeatable; default: vns)')
+    parser.add_argument('--checkpoint', help='also evaluate this DQN checkpoint (dqn controller)')
     parser.add_argument('--track', action='append', metavar='SPEC',
                         help='track: built-in name, seed:N, YAML path, reversed:... '
                              f'(repeatable; default: {" ".join(DEFAULT_TRACKS)})')
@@ -292,11 +291,9 @@ def _slug(index: int, name: str) -> str:
 def _controller_specs(args) -> List[str]:
     if args.checkpoint is not None and not Path(args.checkpoint).is_file():
         raise ReportError(f'checkpoint {args.checkpoint} does not exist')
-    if args.controller:
-        return args.controller
-    specs = ['vns']
+    specs = list(args.controller or ['vns'])
     if args.checkpoint is not None:
-        specs.append(f'dqn:checkpoint={args.checkpoint}')
+        specs.insert(0, f'dqn:checkpoint={args.checkpoint}')
     return specs
 
 
