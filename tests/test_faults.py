@@ -64,8 +64,12 @@ def test_image_flood_with_malformed_frames(ros_node, tmp_path):
                  what='line_camera subscribed')
         header = Image().header
         valid = ndarray_to_image(line_frame(vertical_line(280.0)), 'rgb8', header)
-        publisher.publish(valid)
-        spin_until(ros_node, lambda: errors, 20, what='a first /line_error')
+        # Best effort: the first frames may go before the match completes, so keep sending.
+        deadline = time.monotonic() + 30.0
+        while not errors and time.monotonic() < deadline:
+            publisher.publish(valid)
+            rclpy.spin_once(ros_node, timeout_sec=0.2)
+        assert errors, 'no /line_error for a valid frame within 30 s'
         memory_before = resident_kib(camera.pid)
         bad = malformed_images(header)
         sent, started = 0, time.monotonic()
@@ -201,13 +205,17 @@ def _limit_file_size(limit_bytes: int):
 
 def test_unwritable_checkpoint_keeps_the_previous_one(tmp_path):
     run_dir = tmp_path / 'run'
-    first = start_train(run_dir, 200)
-    assert first.wait(timeout=240) == 0, first.output()
+    with start_train(run_dir, 200) as first:
+        assert first.wait(timeout=240) == 0, first.output()
     before = (run_dir / 'last.pt').read_bytes()
-    # A file-size limit makes every write past 256 kB fail (EFBIG), as a full disk would.
+    # A file-size limit makes every write past 2 MB fail (EFBIG), as a full disk would: the
+    # logs stay below it, the 7.6 MB checkpoint does not.
     blocked = start_train(run_dir, 400, '--resume', str(run_dir),
-                          preexec=_limit_file_size(256 * 1024))
-    code = blocked.wait(timeout=240)
+                          preexec=_limit_file_size(2 * 1024 * 1024))
+    try:
+        code = blocked.wait(timeout=240)
+    finally:
+        blocked.stop()
     output = blocked.output()
     assert code == 1, output
     assert 'cannot write checkpoint' in output, output

@@ -54,8 +54,8 @@ def _no_stale_shm():
 
 def test_trains_a_few_hundred_steps_through_dds(tmp_path):
     run_dir = tmp_path / 'run'
-    train = start_train(run_dir, 400)
-    code = train.wait(timeout=240)
+    with start_train(run_dir, 400) as train:
+        code = train.wait(timeout=240)
     output = train.output()
     assert code == 0, output
     rows = episode_rows(run_dir)
@@ -88,8 +88,8 @@ def test_killed_child_ends_the_run_with_a_checkpoint_and_resume_continues(tmp_pa
     saved = load_checkpoint(run_dir / 'last.pt')['agent']['steps']
     assert saved > 0
 
-    resumed = start_train(run_dir, saved + 150, '--resume', str(run_dir))
-    code = resumed.wait(timeout=240)
+    with start_train(run_dir, saved + 150, '--resume', str(run_dir)) as resumed:
+        code = resumed.wait(timeout=240)
     assert code == 0, resumed.output()
     assert f'resumed at step {saved}' in resumed.output()
     assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] == saved + 150

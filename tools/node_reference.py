@@ -43,9 +43,12 @@ def _type_name(msg_type) -> str:
 
 
 def _range_text(descriptor) -> str:
-    for ranges in (descriptor.floating_point_range, descriptor.integer_range):
-        if ranges:
-            return f'[{ranges[0].from_value:g}, {ranges[0].to_value:g}]'
+    if descriptor.integer_range:
+        ranges = descriptor.integer_range[0]
+        return f'[{ranges.from_value}, {ranges.to_value}]'
+    if descriptor.floating_point_range:
+        ranges = descriptor.floating_point_range[0]
+        return f'[{ranges.from_value:g}, {ranges.to_value:g}]'
     return ''
 
 
@@ -82,10 +85,11 @@ def describe_node(executable: str, target: str) -> str:
                                 f'`{_type_name(endpoint.msg_type)}` |')
         for service in node.services:
             if service.srv_name.rsplit('/', 1)[-1] not in IMPLICIT_SERVICES:
-                rows.append(f'| service | `{service.srv_name}` | '
+                rows.append(f'| service | `{node.resolve_service_name(service.srv_name)}` | '
                             f'`{_type_name(service.srv_type)}` |')
         for client in node.clients:
-            rows.append(f'| calls | `{client.srv_name}` | `{_type_name(client.srv_type)}` |')
+            rows.append(f'| calls | `{node.resolve_service_name(client.srv_name)}` | '
+                        f'`{_type_name(client.srv_type)}` |')
         if rows:
             lines += ['| | name | type |', '|---|---|---|', *sorted(set(rows)), '']
         names = sorted(set(node._parameters) - IMPLICIT_PARAMETERS)

@@ -95,13 +95,24 @@ class ChildProcess:
         self._reader.start()
 
     def _copy_output(self) -> None:
+        # Keep draining the pipe even when the log cannot be written (full disk): a child
+        # blocked on a full pipe would stall the whole lockstep graph.
+        log_ok = True
         for line in self.process.stdout:
-            self._log.write(line)
-            self._log.flush()
+            if log_ok:
+                try:
+                    self._log.write(line)
+                    self._log.flush()
+                except OSError as error:
+                    log_ok = False
+                    line = f'cannot write {self.log_path} ({error}); its output is dropped\n'
             if self._echo is not None and (' ERROR' in line or ' WARN' in line
-                                           or 'Traceback' in line):
+                                           or 'Traceback' in line or not log_ok):
                 self._echo.write(f'[{self.spec.name}] {line}')
-        self._log.close()
+        try:
+            self._log.close()
+        except OSError:
+            pass
 
     def exit_code(self) -> Optional[int]:
         """Return the exit code, or None while running."""

@@ -140,25 +140,24 @@ class DqnTrainNode(Node):
         except ImageConversionError as error:
             self.get_logger().warn(f'skipping DQN state: {error}', throttle_duration_sec=5.0)
             return
-        self._maybe_decide(msg.header.stamp)
+        self._maybe_decide(msg.header.stamp, frame)
 
     def _on_error(self, msg: PointStamped) -> None:
         frame = self._frame(msg.header.stamp)
         if frame is None:
             return
         frame.measurement = measurement_from_msg(msg)
-        self._maybe_decide(msg.header.stamp)
+        self._maybe_decide(msg.header.stamp, frame)
 
     def _on_ground_truth(self, msg: PointStamped) -> None:
         frame = self._frame(msg.header.stamp)
         if frame is not None:
             frame.ground_truth = _GroundTruth(msg)
 
-    def _maybe_decide(self, stamp) -> None:
-        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-        frame = self._frames[stamp_ns]
+    def _maybe_decide(self, stamp, frame: _Frame) -> None:
         if frame.state is None or frame.measurement is None:
             return
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         for older in [key for key in self._frames if key <= stamp_ns]:
             del self._frames[older]
         self._last_stamp = stamp_ns

@@ -70,6 +70,19 @@ def pytest_configure(config) -> None:
     isolate_ros_graph()
 
 
+@pytest.fixture(scope='module', autouse=True)
+def _ros_domain_per_module():
+    """
+    Give each test module a fresh ROS domain.
+
+    Module-scoped so a module's own long-lived fixtures (a publisher process, say) share the
+    domain of its tests, while a process some earlier module failed to stop can never reach
+    the next module's graph.
+    """
+    isolate_ros_graph()
+    yield
+
+
 def pytest_report_header(config) -> str:
     """Show the domain in the pytest header, to find a run's traffic when debugging."""
     return f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} (localhost only)"
