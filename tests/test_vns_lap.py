@@ -55,8 +55,9 @@ def test_vns_follower_laps_the_default_track(ros_node, tmp_path):
     for name, text in logs.items():
         assert 'Traceback' not in text, f'{name}:\n{text}'
 
-    assert truth[-1].point.y > 10.0  # progress along the 11.9 m loop, in metres
-    lap_end = next(stamp_ns(msg) for msg in truth if msg.point.z >= 1.0)
+    lap_done = next(msg for msg in truth if msg.point.z >= 1.0)
+    assert lap_done.point.y > 11.8  # progress along the 11.88 m loop, in metres
+    lap_end = stamp_ns(lap_done)
     lap = [msg for msg in errors if stamp_ns(msg) <= lap_end]
     # Each /line_error carries the stamp of the frame it measured: one simulator step each.
     truth_stamps = {stamp_ns(msg) for msg in truth}

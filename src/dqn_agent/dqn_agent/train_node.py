@@ -359,9 +359,10 @@ def main(args=None) -> int:
         resume = options.resume is not None
         node = DqnTrainNode(config_preset=options.preset)
         config = load_run_config(run_dir) if resume else node.config
-        if resume:
+        if resume and node.config.total_steps != preset(options.preset).total_steps:
+            # A resumed run keeps its own settings; only an explicit total_steps extends it.
             config = DqnConfig.from_ros_parameters(
-                {'total_steps': max(node.config.total_steps, config.total_steps)}, base=config)
+                {'total_steps': node.config.total_steps}, base=config)
         import torch
 
         torch.set_num_threads(config.torch_threads)

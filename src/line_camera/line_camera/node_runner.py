@@ -3,9 +3,8 @@ The ``main`` of a node: init, build, spin until Ctrl-C or SIGTERM, a last action
 
 rclpy's own signal handlers shut the context down inside the signal, so nothing can be
 published afterwards: a motion node could not send its final zero Twist. :func:`run_node`
-therefore installs none; SIGINT raises ``KeyboardInterrupt`` as plain Python does, SIGTERM is
-turned into the same, and the executor spins in short slices so the interrupt is seen within
-0.1 s even when no message arrives. Then ``on_stop(node)`` runs while the context is still
+therefore installs its own: SIGINT and SIGTERM only set a flag, and the executor spins in short
+slices so the request is seen within 0.1 s even when no message arrives. Then ``on_stop(node)`` runs while the context is still
 valid, the node is destroyed and the context shut down.
 """
 
@@ -42,8 +41,14 @@ def make_executor() -> Executor:
     return EventsExecutor()
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
+class _StopRequest:
+    """Set by SIGINT / SIGTERM; the spin loop checks it between two slices."""
+
+    def __init__(self):
+        self.signal = None
+
+    def __call__(self, signum, frame) -> None:
+        self.signal = signum
 
 
 def usage(name: str, summary: str, parameters: ParameterTable) -> str:
@@ -71,7 +76,11 @@ def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequenc
         print(usage(name, summary, parameters or {}))
         return 0
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
+    # A flag, not an exception: raised inside a callback, KeyboardInterrupt would be logged
+    # by the executor as a callback failure with a traceback.
+    stop_request = _StopRequest()
+    previous = {signum: signal.signal(signum, stop_request)
+                for signum in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         try:
@@ -81,7 +90,7 @@ def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequenc
             return 1
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and stop_request.signal is None:
             executor.spin_once(timeout_sec=SPIN_SLICE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -91,5 +100,6 @@ def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequenc
                 on_stop(node)
             node.destroy_node()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGTERM, previous_sigterm)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     return 0
