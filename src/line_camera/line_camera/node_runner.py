@@ -4,8 +4,9 @@ The ``main`` of a node: init, build, spin until Ctrl-C or SIGTERM, a last action
 rclpy's own signal handlers shut the context down inside the signal, so nothing can be
 published afterwards: a motion node could not send its final zero Twist. :func:`run_node`
 therefore installs its own: SIGINT and SIGTERM only set a flag, and the executor spins in short
-slices so the request is seen within 0.1 s even when no message arrives. Then ``on_stop(node)`` runs while the context is still
-valid, the node is destroyed and the context shut down.
+slices so the request is seen within 0.1 s even when no message arrives. Then
+``on_stop(node)`` runs while the context is still valid, the node is destroyed and the
+context shut down.
 """
 
 import os
