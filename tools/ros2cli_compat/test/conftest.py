@@ -24,9 +24,9 @@ def pytest_configure(config) -> None:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope='module')
 def reference_graph():
-    """Run the publisher of the reference graph in a process of its own for the session."""
+    """Run the reference graph's publisher for one test module (each has its own domain)."""
     process = subprocess.Popen(
         [sys.executable, str(TEST_DIR / 'reference_graph.py')], stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL,
