@@ -11,6 +11,8 @@ from ros2cli_compat.api.options import non_negative_int, positive_float
 from ros2cli_compat.api.qos import add_qos_arguments, qos_profile_from_args
 from ros2cli_compat.api.set_message import fill_message_from_yaml
 
+MATCH_SETTLE_S = 0.3
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 topic pub``."""
@@ -65,6 +67,12 @@ def main(args: argparse.Namespace) -> Optional[str]:
             print(f'Waiting for at least {wait_for} matching subscription(s)...', flush=True)
             while rclpy.ok() and publisher.get_subscription_count() < wait_for:
                 rclpy.spin_once(node, timeout_sec=0.1)
+        if wait_for:
+            # Matching is seen from the publisher's side first: give the subscriber's side a
+            # moment to match too, or a reliable but volatile first message can be lost.
+            settle = time.monotonic() + MATCH_SETTLE_S
+            while rclpy.ok() and (remaining := settle - time.monotonic()) > 0:
+                rclpy.spin_once(node, timeout_sec=remaining)
         published = 0
 
         def publish() -> None:
