@@ -147,12 +147,16 @@ def test_echo_options_shape_the_yaml(reference_graph):
 
 def test_pub_once_reaches_a_subscriber_in_another_process(reference_graph):
     listener = start_ros2('topic', 'echo', '/greeting', 'std_msgs/msg/String', '--once')
-    talker = run_ros2('topic', 'pub', '--once', '/greeting', 'std_msgs/msg/String',
-                      '{data: hi there}')
+    try:
+        talker = run_ros2('topic', 'pub', '--once', '/greeting', 'std_msgs/msg/String',
+                          '{data: hi there}')
+        received = listener.communicate(timeout=MESSAGE_TIMEOUT_S)
+    finally:
+        if listener.poll() is None:
+            stop(listener)
     assert talker.returncode == 0, talker.stderr
     assert talker.stdout.startswith('publisher: beginning loop\n')
     assert talker.stdout.endswith("\npublishing #1: std_msgs.msg.String(data='hi there')\n\n")
-    received = listener.communicate(timeout=MESSAGE_TIMEOUT_S)
     assert (listener.returncode, received) == (0, ('data: hi there\n---\n', ''))
 
 
