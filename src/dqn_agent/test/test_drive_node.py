@@ -36,15 +36,6 @@ def checkpoint(tmp_path_factory) -> Path:
     return path
 
 
-@pytest.fixture
-def context():
-    """Give the test its own rclpy context."""
-    ros_context = rclpy.Context()
-    rclpy.init(context=ros_context)
-    yield ros_context
-    rclpy.try_shutdown(context=ros_context)
-
-
 def test_yaml_equals_the_declared_defaults(context):
     assert load_parameter_file(CONFIG, NODE_NAME) == parameter_defaults(PARAMETERS)
     node = DqnDriveNode(context=context)

@@ -101,6 +101,17 @@ def ros_node():
     clean_stale_shm()
 
 
+@pytest.fixture
+def context():
+    """Yield an initialised rclpy context of the test's own (for in-process node tests)."""
+    import rclpy
+
+    ros_context = rclpy.Context()
+    rclpy.init(context=ros_context)
+    yield ros_context
+    rclpy.try_shutdown(context=ros_context)
+
+
 def child_processes(pid: int) -> dict:
     """Return ``{executable name: pid}`` of the direct children of process ``pid``."""
     children = {}

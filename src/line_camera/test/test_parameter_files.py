@@ -6,20 +6,10 @@ from ament_index_python.packages import get_package_share_directory
 from line_camera import line_camera_node, vns_follower_node
 from line_camera.parameters import load_parameter_file, parameter_defaults
 import pytest
-import rclpy
 
 NODES = [('line_camera', line_camera_node.LineCameraNode, line_camera_node.PARAMETERS),
          ('vns_follower', vns_follower_node.VnsFollowerNode, vns_follower_node.PARAMETERS)]
 IMPLICIT = {'use_sim_time', 'start_type_description_service'}
-
-
-@pytest.fixture
-def context():
-    """Yield an initialised rclpy context of the test's own."""
-    ros_context = rclpy.Context()
-    rclpy.init(context=ros_context)
-    yield ros_context
-    rclpy.shutdown(context=ros_context)
 
 
 @pytest.mark.parametrize('name, node_class, table', NODES)
