@@ -99,9 +99,10 @@ def test_lockstep_gives_one_new_frame_per_command_never_a_stale_one(controller):
         assert stamp_ns(frame) == round(index * CONTROL_PERIOD * 1e9)
     stamps = distinct_stamps(controller.frames[first:])
     assert stamps == [round(k * CONTROL_PERIOD * 1e9) for k in range(len(commands) + 1)]
-    # Every frame's odometry and ground truth carry its stamp.
-    spin_until(controller.node, lambda: stamp_ns(controller.ground_truth[-1]) == stamps[-1],
-               5.0, 'the last ground truth')
+    # Every frame's odometry and ground truth carry its stamp (they follow the frame).
+    spin_until(controller.node, lambda: stamp_ns(controller.ground_truth[-1]) == stamps[-1]
+               and stamp_ns(controller.odometry[-1]) == stamps[-1], 5.0,
+               'the last ground truth and odometry')
     assert set(stamps) <= {stamp_ns(msg) for msg in controller.odometry}
     assert set(stamps) <= {stamp_ns(msg) for msg in controller.ground_truth}
     assert controller.ground_truth[-1].point.y > 0.3

@@ -38,5 +38,5 @@ dqn_agent:
     checkpoint_interval: 10000
     save_replay: false
     torch_threads: 1
-    learner: thread
+    learner: process
     bf16_autocast: true

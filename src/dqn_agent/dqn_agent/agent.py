@@ -6,17 +6,24 @@ the update follows SB3's DQN: one minibatch every ``train_frequency`` environmen
 ``learning_starts`` steps are stored, the target network copied every
 ``target_update_interval`` updates.
 
-With ``learner='thread'`` the updates run in a background thread on the learning network
-(torch releases the GIL while it computes) and the weights are copied into the acting network
-after every update, under a lock; acting never waits for an update unless the learner falls
-more than ``MAX_UPDATE_BACKLOG`` updates behind, which keeps the replay ratio exact. Runs in
-this mode are not bit-for-bit repeatable (when a copy lands depends on timing); ``'sync'`` is.
+With ``learner='process'`` (the default) or ``'thread'`` the updates run beside acting, on a
+learning network of their own, and the weights are copied into the acting network after every
+update, under a lock; acting never waits for an update unless the learner falls more than
+``MAX_UPDATE_BACKLOG`` updates behind, which keeps the replay ratio exact. A learner process
+shares the replay ring and the acting network's weights through shared memory and never
+competes with acting for the GIL; a thread needs no shared memory. Runs in these modes are not
+bit-for-bit repeatable (when a copy lands depends on timing); ``'sync'`` is.
 """
 
+import copy
 from dataclasses import dataclass
 import math
+import shutil
+import signal
 import sys
 import threading
+import traceback
+import warnings
 
 from line_camera.actions import action_set, mirror_action_index
 import numpy as np
@@ -28,6 +35,10 @@ from .network import QNetwork
 from .replay import Batch, FrameStack, ReplayBuffer
 
 MAX_UPDATE_BACKLOG = 2
+SHARED_MEMORY_DIR = '/dev/shm'
+# How often a wait on the learner process checks that it is still alive.
+LEARNER_POLL_S = 1.0
+LEARNER_STOP_TIMEOUT_S = 10.0
 # The acting thread must get the GIL back quickly from the learner thread: the default 5 ms
 # switch interval would add up to 5 ms to a lockstep round trip of about 6 ms.
 LEARNER_SWITCH_INTERVAL_S = 0.0005
@@ -72,8 +83,9 @@ class _Learner:
         self.target = QNetwork(net.in_channels, net.n_actions).to(device)
         self.target.load_state_dict(net.state_dict())
         self.target.requires_grad_(False)
+        # One fused kernel per parameter: the per-operation loop cost ~15% of an update on CPU.
         self.optimizer = torch.optim.Adam(net.parameters(), lr=config.learning_rate,
-                                          eps=config.adam_eps)
+                                          eps=config.adam_eps, fused=True)
         self.replay = replay
         self.replay_lock = replay_lock
         self.mirror_map = mirror_map
@@ -126,6 +138,27 @@ class _Learner:
             self.target.load_state_dict(self.net.state_dict())
         self.stats = AgentStats(float(loss.detach()), float(q_values.detach().mean()), updates)
 
+    def state_dict(self) -> dict:
+        """Return the learning side of a checkpoint: both networks, optimizer, counters."""
+        return {'online': self.net.state_dict(), 'target': self.target.state_dict(),
+                'optimizer': self.optimizer.state_dict(), 'updates': self.stats.updates,
+                'mirror': self.mirror_rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` returned."""
+        self.net.load_state_dict(state['online'])
+        self.target.load_state_dict(state['target'])
+        self.optimizer.load_state_dict(state['optimizer'])
+        self.stats = AgentStats(updates=int(state['updates']))
+        self.mirror_rng.bit_generator.state = state['mirror']
+
+
+def _copy_weights(source: QNetwork, destination_parameters, lock) -> None:
+    """Copy ``source``'s parameters into ``destination_parameters`` under ``lock``."""
+    with lock, torch.no_grad():
+        for destination, parameter in zip(destination_parameters, source.parameters()):
+            destination.copy_(parameter)
+
 
 class _SyncSchedule:
     """Run each due update at once, on the acting network itself."""
@@ -133,11 +166,24 @@ class _SyncSchedule:
     def __init__(self, learner: _Learner) -> None:
         self.learner = learner
 
+    @property
+    def stats(self) -> AgentStats:
+        return self.learner.stats
+
     def request(self) -> None:
+        self.learner.update()
+
+    def update_now(self) -> None:
         self.learner.update()
 
     def drain(self) -> None:
         """Nothing is ever pending."""
+
+    def learner_state(self) -> dict:
+        return self.learner.state_dict()
+
+    def load_learner_state(self, state: dict) -> None:
+        self.learner.load_state_dict(state)
 
     def close(self) -> None:
         """Nothing to stop."""
@@ -171,10 +217,7 @@ class _ThreadSchedule:
                     if self.stopping:
                         return
                 self.learner.update()
-                with self.acting_lock, torch.no_grad():
-                    for acting, learning in zip(self.acting_net.parameters(),
-                                                self.learner.net.parameters()):
-                        acting.copy_(learning)
+                _copy_weights(self.learner.net, self.acting_net.parameters(), self.acting_lock)
                 with self.condition:
                     self.finished += 1
                     self.condition.notify_all()
@@ -200,11 +243,183 @@ class _ThreadSchedule:
         """Wait until every requested update is done (before reading or saving weights)."""
         self._wait(0)
 
+    @property
+    def stats(self) -> AgentStats:
+        return self.learner.stats
+
+    def update_now(self) -> None:
+        self.drain()
+        self.learner.update()
+        _copy_weights(self.learner.net, self.acting_net.parameters(), self.acting_lock)
+
+    def learner_state(self) -> dict:
+        self.drain()
+        return self.learner.state_dict()
+
+    def load_learner_state(self, state: dict) -> None:
+        self.drain()
+        self.learner.load_state_dict(state)
+        _copy_weights(self.learner.net, self.acting_net.parameters(), self.acting_lock)
+
     def close(self) -> None:
         with self.condition:
             self.stopping = True
             self.condition.notify_all()
         self.thread.join()
+
+
+def _learner_process_main(config: DqnConfig, n_actions: int, acting_parameters: list,
+                          replay_arrays: dict, replay_lock, acting_lock,
+                          mirror_map: np.ndarray | None, device: str, connection) -> None:
+    """
+    Run the learner process: answer 'update', 'state', 'load' and 'stop' requests in order.
+
+    Ctrl-C reaches the whole process group; the acting process decides when to stop (it
+    saves a checkpoint first), so this one ignores SIGINT and ends on 'stop' or when the
+    acting process is gone (its end of the pipe closes).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    torch.set_num_threads(config.torch_threads)
+    torch.manual_seed(config.seed)
+    device = torch.device(device)
+    replay = ReplayBuffer(config.replay_capacity, frame_stack=config.frame_stack,
+                          n_step=config.n_step, gamma=config.gamma, seed=(config.seed, 1),
+                          shared=replay_arrays)
+    net = QNetwork(config.frame_stack, n_actions).to(device)
+    with torch.no_grad():
+        for parameter, acting in zip(net.parameters(), acting_parameters):
+            parameter.copy_(acting)
+    learner = _Learner(config, net, replay, replay_lock, mirror_map, device)
+    try:
+        while True:
+            try:
+                command, payload = connection.recv()
+            except EOFError:
+                return
+            if command == 'update':
+                learner.update()
+                _copy_weights(learner.net, acting_parameters, acting_lock)
+                stats = learner.stats
+                connection.send(('done', (stats.last_loss, stats.mean_q, stats.updates)))
+            elif command == 'state':
+                # A copy: the tensors sent move to shared memory and must not change later.
+                connection.send(('state', copy.deepcopy(learner.state_dict())))
+            elif command == 'load':
+                learner.load_state_dict(payload)
+                _copy_weights(learner.net, acting_parameters, acting_lock)
+                connection.send(('loaded', None))
+            else:
+                return
+    except BaseException:  # noqa: B902 - reported to the acting process, which raises it
+        try:
+            connection.send(('error', traceback.format_exc()))
+        except OSError:
+            pass
+
+
+class _ProcessSchedule:
+    """Run due updates in a learner process that shares the replay ring and acting weights."""
+
+    def __init__(self, config: DqnConfig, acting_net: QNetwork, replay: ReplayBuffer,
+                 context, replay_lock, acting_lock, mirror_map: np.ndarray | None,
+                 device: torch.device) -> None:
+        replay_arrays = replay.share_memory()
+        acting_net.share_memory()
+        self._connection, child_connection = context.Pipe()
+        self.process = context.Process(
+            target=_learner_process_main, name='dqn-learner', daemon=True,
+            args=(config, acting_net.n_actions,
+                  [parameter.detach() for parameter in acting_net.parameters()],
+                  replay_arrays, replay_lock, acting_lock, mirror_map, str(device),
+                  child_connection))
+        self.process.start()
+        child_connection.close()
+        self.requested = 0
+        self.finished = 0
+        self.stats = AgentStats()
+
+    def _receive(self, block: bool) -> tuple | None:
+        """Return the learner's next message (None: none yet and ``block`` is False)."""
+        while not self._connection.poll(LEARNER_POLL_S if block else 0.0):
+            if not block:
+                return None
+            if not self.process.is_alive():
+                break
+        try:
+            kind, payload = self._connection.recv()
+        except (EOFError, OSError):
+            raise self._ended() from None
+        if kind == 'error':
+            raise RuntimeError(f'the learner process failed:\n{payload}')
+        if kind == 'done':
+            self.finished += 1
+            self.stats = AgentStats(*payload)
+        return kind, payload
+
+    def _ended(self) -> RuntimeError:
+        self.process.join(LEARNER_POLL_S)
+        return RuntimeError(f'the learner process ended unexpectedly (exit code '
+                            f'{self.process.exitcode})')
+
+    def _send(self, command: str, payload: object) -> None:
+        try:
+            self._connection.send((command, payload))
+        except OSError:
+            raise self._ended() from None
+
+    def _wait(self, backlog: int) -> None:
+        while self.requested - self.finished > backlog:
+            self._receive(block=True)
+
+    def _call(self, command: str, payload: object, reply: str) -> object:
+        self.drain()
+        self._send(command, payload)
+        while True:
+            kind, answer = self._receive(block=True)
+            if kind == reply:
+                return answer
+
+    def request(self) -> None:
+        self._send('update', None)
+        self.requested += 1
+        while self._receive(block=False) is not None:
+            pass
+        self._wait(MAX_UPDATE_BACKLOG)
+
+    def update_now(self) -> None:
+        self.request()
+        self.drain()
+
+    def drain(self) -> None:
+        """Wait until every requested update is done (before reading or saving weights)."""
+        self._wait(0)
+
+    def learner_state(self) -> dict:
+        return self._call('state', None, 'state')
+
+    def load_learner_state(self, state: dict) -> None:
+        self._call('load', state, 'loaded')
+        self.stats = AgentStats(updates=int(state['updates']))
+
+    def close(self) -> None:
+        if self.process.is_alive():
+            try:
+                self._connection.send(('stop', None))
+            except OSError:
+                pass
+            self.process.join(LEARNER_STOP_TIMEOUT_S)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join()
+        self._connection.close()
+
+
+def _shared_memory_free() -> int:
+    """Return the free bytes of the shared memory file system (0 where there is none)."""
+    try:
+        return shutil.disk_usage(SHARED_MEMORY_DIR).free
+    except OSError:
+        return 0
 
 
 class DqnAgent:
@@ -235,20 +450,44 @@ class DqnAgent:
         self.replay = ReplayBuffer(config.replay_capacity, frame_stack=config.frame_stack,
                                    n_step=config.n_step, gamma=config.gamma,
                                    seed=(config.seed, 1))
-        self._replay_lock = threading.Lock()
-        self._acting_lock = threading.Lock()
         self._rng = np.random.default_rng([config.seed, 0])
         self._frames = FrameStack(config.frame_stack)
         mirror = (np.asarray(mirror_map, dtype=np.int64)
                   if config.mirror_augmentation else None)
-        if config.learner == 'thread':
+        self.learner_mode = config.learner
+        needed = ReplayBuffer.shared_bytes(config.replay_capacity)
+        # Twice the ring: room for the checkpoints' tensors that pass through shared memory too.
+        if self.learner_mode == 'process' and _shared_memory_free() < 2 * needed:
+            warnings.warn(f'learner=process needs {needed / 2**20:.0f} MiB of shared memory '
+                          f'for the replay memory, {SHARED_MEMORY_DIR} has '
+                          f'{_shared_memory_free() / 2**20:.0f} MiB free: learning in a thread '
+                          'instead (enlarge it, e.g. docker run --shm-size, to use a process)')
+            self.learner_mode = 'thread'
+        self._learner: _Learner | None = None
+        if self.learner_mode == 'process':
+            context = torch.multiprocessing.get_context('spawn')
+            self._replay_lock = context.Lock()
+            self._acting_lock = context.Lock()
+            try:
+                self._schedule = _ProcessSchedule(config, self.online, self.replay, context,
+                                                  self._replay_lock, self._acting_lock,
+                                                  mirror, self.device)
+            except (OSError, RuntimeError) as error:  # e.g. a file size limit (ulimit -f)
+                warnings.warn(f'learner=process: cannot share memory with a learner process '
+                              f'({error}); learning in a thread instead')
+                self.learner_mode = 'thread'
+        if self.learner_mode == 'thread':
+            self._replay_lock = threading.Lock()
+            self._acting_lock = threading.Lock()
             learning_net = QNetwork(config.frame_stack, n_actions).to(self.device)
             learning_net.load_state_dict(self.online.state_dict())
             self._learner = _Learner(config, learning_net, self.replay, self._replay_lock,
                                      mirror, self.device)
             self._schedule = _ThreadSchedule(self._learner, self.online, self._acting_lock,
                                              config.torch_threads)
-        else:
+        elif self.learner_mode == 'sync':
+            self._replay_lock = threading.Lock()
+            self._acting_lock = threading.Lock()
             self._learner = _Learner(config, self.online, self.replay, self._replay_lock,
                                      mirror, self.device)
             self._schedule = _SyncSchedule(self._learner)
@@ -264,7 +503,7 @@ class DqnAgent:
     @property
     def stats(self) -> AgentStats:
         """Return the latest loss, mean Q and number of updates."""
-        return self._learner.stats
+        return self._schedule.stats
 
     def act(self, state: np.ndarray, greedy: bool = False) -> int:
         """Return an action for a uint8 stack ``(frame_stack, 84, 84)``, epsilon-greedy or not."""
@@ -314,26 +553,22 @@ class DqnAgent:
 
     def update(self) -> None:
         """Run one update now (outside the schedule), e.g. for tests or extra learning."""
-        self._schedule.drain()
-        self._learner.update()
-        if self._learner.net is not self.online:
-            with self._acting_lock:
-                self.online.load_state_dict(self._learner.net.state_dict())
+        self._schedule.update_now()
 
     def get_state(self, include_replay: bool = False) -> dict:
         """Return everything to resume: weights, optimizer, counters, RNGs, optionally replay."""
-        self._schedule.drain()
+        learner = self._schedule.learner_state()
         state = {
-            'online': self._learner.net.state_dict(),
-            'target': self._learner.target.state_dict(),
-            'optimizer': self._learner.optimizer.state_dict(),
+            'online': learner['online'],
+            'target': learner['target'],
+            'optimizer': learner['optimizer'],
             'steps': self.steps,
             'episodes': self.episodes,
-            'updates': self._learner.stats.updates,
+            'updates': learner['updates'],
             'epsilon': self.epsilon,
             'rng': {
                 'explore': self._rng.bit_generator.state,
-                'mirror': self._learner.mirror_rng.bit_generator.state,
+                'mirror': learner['mirror'],
                 'torch': torch.get_rng_state(),
             },
         }
@@ -344,18 +579,13 @@ class DqnAgent:
 
     def set_state(self, state: dict) -> None:
         """Restore a state from ``get_state``; the next call must be ``begin_episode``."""
-        self._schedule.drain()
-        with self._acting_lock:
-            self._learner.net.load_state_dict(state['online'])
-            if self._learner.net is not self.online:
-                self.online.load_state_dict(state['online'])
-        self._learner.target.load_state_dict(state['target'])
-        self._learner.optimizer.load_state_dict(state['optimizer'])
+        self._schedule.load_learner_state({
+            'online': state['online'], 'target': state['target'],
+            'optimizer': state['optimizer'], 'updates': state['updates'],
+            'mirror': state['rng']['mirror']})
         self.steps = int(state['steps'])
         self.episodes = int(state['episodes'])
-        self._learner.stats = AgentStats(updates=int(state['updates']))
         self._rng.bit_generator.state = state['rng']['explore']
-        self._learner.mirror_rng.bit_generator.state = state['rng']['mirror']
         torch.set_rng_state(state['rng']['torch'])
         if 'replay' in state:
             with self._replay_lock:
@@ -363,7 +593,7 @@ class DqnAgent:
         self._last_action = None
 
     def close(self) -> None:
-        """Stop the learner thread (if any)."""
+        """Stop the learner thread or process (if any)."""
         self._schedule.close()
 
     def __enter__(self) -> 'DqnAgent':

@@ -52,7 +52,7 @@ def _param(default: Any, doc: str, low: float | None = None, high: float | None 
 LOSSES = ('mse_half', 'huber')
 ACTION_SET_NAMES = ('paper', 'wide')
 REWARD_NAMES = ('paper', 'corrected', 'precision')
-LEARNERS = ('sync', 'thread')
+LEARNERS = ('sync', 'thread', 'process')
 
 
 @dataclass
@@ -119,8 +119,10 @@ class DqnConfig:
                                       'replay_capacity x 7 kB)')
     torch_threads: int = _param(1, 'torch intra-op threads (1: leaves the other core to '
                                    'rendering and the other nodes)', 1, 256)
-    learner: str = _param('thread', 'sync = updates inline (deterministic), thread = '
-                                    'updates in a background thread overlapped with acting',
+    learner: str = _param('process', 'sync = updates inline (deterministic), thread = '
+                                     'updates in a background thread overlapped with acting, '
+                                     'process = in a learner process (shared-memory replay '
+                                     'and weights; no GIL shared with acting)',
                           choices=LEARNERS)
     bf16_autocast: bool = _param(True, 'Run updates under bfloat16 autocast where the CPU '
                                        'computes bf16 natively (AVX512-BF16 / AMX; measured '

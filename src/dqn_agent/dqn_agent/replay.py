@@ -20,6 +20,11 @@ import numpy as np
 import torch
 
 
+# The arrays that make up the ring (what share_memory moves).
+_RING_FIELDS = ('_frames', '_actions', '_rewards', '_terminated', '_truncated', '_has_action',
+                '_episode_step', '_cursor')
+
+
 @dataclass
 class Batch:
     """
@@ -73,7 +78,8 @@ class ReplayBuffer:
 
     def __init__(self, capacity: int, frame_shape: tuple[int, int] = (84, 84),
                  frame_stack: int = 1, n_step: int = 1, gamma: float = 0.99,
-                 seed: int | Sequence[int] = 0) -> None:
+                 seed: int | Sequence[int] = 0,
+                 shared: dict[str, torch.Tensor] | None = None) -> None:
         if capacity < frame_stack + n_step + 1:
             raise ValueError(f'replay capacity {capacity} is too small for frame_stack '
                              f'{frame_stack} and n_step {n_step}')
@@ -89,9 +95,51 @@ class ReplayBuffer:
         self._truncated = np.zeros(capacity, dtype=bool)
         self._has_action = np.zeros(capacity, dtype=bool)
         self._episode_step = np.zeros(capacity, dtype=np.int64)
-        self._written = 0  # absolute index of the next slot; slot = index % capacity
+        # The absolute index of the next slot (slot = index % capacity), in an array so that
+        # a view in another process sees it move.
+        self._cursor = np.zeros(1, dtype=np.int64)
+        self._shared = shared
+        if shared is not None:
+            for name in _RING_FIELDS:
+                array = shared[name].numpy()
+                if array.shape != getattr(self, name).shape:
+                    raise ValueError(f'shared replay field {name} has shape {array.shape}, '
+                                     f'expected {getattr(self, name).shape}')
+                setattr(self, name, array)
         self._episode_open = False
         self._rng = np.random.default_rng(seed)
+
+    @property
+    def _written(self) -> int:
+        return int(self._cursor[0])
+
+    @_written.setter
+    def _written(self, value: int) -> None:
+        self._cursor[0] = value
+
+    @staticmethod
+    def shared_bytes(capacity: int, frame_shape: tuple[int, int] = (84, 84)) -> int:
+        """Return the shared memory :meth:`share_memory` takes for a ring of this size."""
+        # frame + action, episode step (int64) + reward (float32) + three flags, per slot
+        return capacity * (int(np.prod(frame_shape)) + 8 + 8 + 4 + 3) + 8
+
+    def share_memory(self) -> dict[str, torch.Tensor]:
+        """
+        Move the ring into shared memory; return its arrays for ``ReplayBuffer(shared=...)``.
+
+        A buffer built from them in another process (the learner) reads the same memory:
+        every writer and reader must then hold one common lock around ``start_episode`` /
+        ``append`` and ``sample``. Calling it again returns the same memory.
+        """
+        if self._shared is None:
+            self._shared = {}
+            for name in _RING_FIELDS:
+                array = getattr(self, name)
+                tensor = torch.empty_like(torch.from_numpy(array)).share_memory_()
+                tensor.numpy()[...] = array
+                setattr(self, name, tensor.numpy())
+                self._shared[name] = tensor
+        return self._shared
 
     def __len__(self) -> int:
         """Return the number of frames held."""

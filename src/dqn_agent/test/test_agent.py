@@ -169,9 +169,11 @@ def test_get_state_set_state_resumes_with_the_same_actions():
     assert continued == resumed
 
 
-def test_thread_learner_keeps_the_replay_ratio_and_publishes_weights():
-    config = small_config(learner='thread', learning_starts=50)
+@pytest.mark.parametrize('learner', ['thread', 'process'])
+def test_overlapped_learner_keeps_the_replay_ratio_and_publishes_weights(learner):
+    config = small_config(learner=learner, learning_starts=50)
     with DqnAgent(config, 3) as agent:
+        assert agent.learner_mode == learner
         before = copy.deepcopy(agent.online.state_dict())
         run(agent, ToyTask(4), 450)
         state = agent.get_state()  # drains the learner
@@ -188,3 +190,40 @@ def test_step_without_an_episode_is_refused():
     with DqnAgent(small_config(), 3) as agent:
         with pytest.raises(RuntimeError, match='begin_episode'):
             agent.step(np.zeros((84, 84), np.uint8), 0.0, False, False)
+
+
+def test_learner_process_checkpoint_round_trip_and_restore():
+    config = small_config(learner='process', learning_starts=50)
+    with DqnAgent(config, 3) as agent:
+        run(agent, ToyTask(4), 300)
+        state = agent.get_state()
+        run(agent, ToyTask(5), 200)  # the saved tensors must not follow later updates
+        assert agent.stats.updates > state['updates']
+    with DqnAgent(small_config(learner='process', seed=7), 3) as restored:
+        restored.set_state(state)
+        assert restored.stats.updates == state['updates']
+        again = restored.get_state()
+        for part in ('online', 'target'):
+            for name, tensor in state[part].items():
+                assert torch.equal(again[part][name], tensor)
+        for name, tensor in state['online'].items():  # the acting network got them too
+            assert torch.equal(restored.online.state_dict()[name], tensor)
+
+
+def test_a_dead_learner_process_is_a_clear_error():
+    config = small_config(learner='process', learning_starts=50)
+    with DqnAgent(config, 3) as agent:
+        agent._schedule.process.kill()
+        agent._schedule.process.join()
+        with pytest.raises(RuntimeError, match='learner process ended'):
+            run(agent, ToyTask(4), 300)
+
+
+def test_without_enough_shared_memory_the_learner_runs_in_a_thread(monkeypatch):
+    monkeypatch.setattr('dqn_agent.agent._shared_memory_free', lambda: 1 << 20)
+    with pytest.warns(UserWarning, match='shared memory'):
+        agent = DqnAgent(small_config(learner='process'), 3)
+    with agent:
+        assert agent.learner_mode == 'thread'
+        run(agent, ToyTask(4), 200)
+        assert agent.stats.updates > 0

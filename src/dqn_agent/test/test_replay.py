@@ -152,3 +152,26 @@ def test_frame_stack_repeats_the_first_frame_like_the_replay():
     assert stack.push(frame(2, (1, 1)))[:, 0, 0].tolist() == [1, 1, 2]
     assert stack.push(frame(3, (1, 1)))[:, 0, 0].tolist() == [1, 2, 3]
     assert stack.push(frame(4, (1, 1)))[:, 0, 0].tolist() == [2, 3, 4]
+
+
+def test_a_view_of_the_shared_ring_sees_what_the_owner_stores():
+    owner = ReplayBuffer(200, frame_stack=2, n_step=3, seed=0)
+    fill(owner, [[1.0] * 10], ['truncated'])
+    shared = owner.share_memory()
+    assert all(tensor.is_shared() for tensor in shared.values())
+    assert owner.share_memory() is shared
+    view = ReplayBuffer(200, frame_stack=2, n_step=3, seed=5, shared=shared)
+    assert len(view) == 11 and view.transitions == 10
+    fill(owner, [[0.5] * 30, [2.0] * 300], ['terminated', 'truncated'])  # wraps the ring
+    assert len(view) == len(owner) == 200 and view.transitions == owner.transitions
+    same_seed = ReplayBuffer(200, frame_stack=2, n_step=3, seed=5, shared=shared)
+    first, second = view.sample(16), same_seed.sample(16)
+    for name in ('states', 'actions', 'returns', 'next_states', 'discounts'):
+        assert np.array_equal(getattr(first, name), getattr(second, name))
+    assert (first.returns > 0).all()
+
+
+def test_a_shared_ring_of_another_size_is_refused():
+    shared = ReplayBuffer(100).share_memory()
+    with pytest.raises(ValueError, match='shape'):
+        ReplayBuffer(200, shared=shared)

@@ -2,11 +2,12 @@
 Node ``fwmr_sim``: the simulated four-wheel robot and its camera, in lockstep or real time.
 
 Subscribes ``/cmd_vel`` (``geometry_msgs/Twist``; ``linear.x`` and ``angular.z`` are used).
-Publishes, all stamped with the simulation time, in this order: ``/clock``, ``/odom`` (true pose,
-``odom`` -> ``base_link``), ``/ground_truth/track_error`` (``PointStamped``: x cross-track m,
-y progress m, z laps), ``/camera/camera_info`` and ``/camera/image_raw`` (rgb8, sensor QoS,
-``camera_optical_frame``). Service ``~/reset`` (``std_srvs/Trigger``) starts a new episode and
-answers after its first frame is out.
+Publishes, all stamped with the simulation time, in this order (what a lockstep controller
+waits for first): ``/camera/image_raw`` (rgb8, sensor QoS, ``camera_optical_frame``),
+``/ground_truth/track_error`` (``PointStamped``: x cross-track m, y progress m, z laps),
+``/camera/camera_info``, ``/odom`` (true pose, ``odom`` -> ``base_link``) and ``/clock``.
+Service ``~/reset`` (``std_srvs/Trigger``) starts a new episode and answers after its first
+frame is out.
 
 * ``mode: lockstep`` (training): every ``/cmd_vel`` advances exactly one control period and
   publishes the new frame. With no command for ``lockstep_republish_period`` s the last frame
@@ -123,11 +124,11 @@ class FwmrSimNode(Node):
         self._latest_command_time = -math.inf
 
         self._publishers = [
-            self.create_publisher(ClockMsg, '/clock', STEP_QOS),
-            self.create_publisher(Odometry, 'odom', STEP_QOS),
+            self.create_publisher(Image, 'camera/image_raw', qos_profile_sensor_data),
             self.create_publisher(PointStamped, 'ground_truth/track_error', STEP_QOS),
             self.create_publisher(CameraInfo, 'camera/camera_info', qos_profile_sensor_data),
-            self.create_publisher(Image, 'camera/image_raw', qos_profile_sensor_data),
+            self.create_publisher(Odometry, 'odom', STEP_QOS),
+            self.create_publisher(ClockMsg, '/clock', STEP_QOS),
         ]
         self._camera_info = self._make_camera_info()
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, STEP_QOS)
@@ -248,8 +249,8 @@ class FwmrSimNode(Node):
 
         camera_header = Header(stamp=stamp, frame_id=CAMERA_FRAME)
         self._camera_info.header = camera_header
-        self._last_messages = (ClockMsg(clock=stamp), odometry, ground_truth, self._camera_info,
-                               ndarray_to_image(frame, 'rgb8', camera_header))
+        self._last_messages = (ndarray_to_image(frame, 'rgb8', camera_header), ground_truth,
+                               self._camera_info, odometry, ClockMsg(clock=stamp))
         self._publish_again()
 
     def _publish_again(self) -> None:

@@ -180,6 +180,7 @@ class FwmrSimulation:
             baseVisualShapeIndex=floor_visual_shape(client, self.floor, self._work_dir.name))
         client.changeDynamics(floor_body, -1, lateralFriction=robot.FLOOR_FRICTION)
         self._robot = robot.SkidSteerRobot(client)
+        self._body: robot.BodyState | None = None
         self._renderer = make_renderer(config.renderer, client, self.camera, self.floor,
                                        floor_body, self._work_dir.name)
         for _ in range(round(SETTLE_TIME * config.physics_rate)):
@@ -214,6 +215,7 @@ class FwmrSimulation:
                 self.floor.origin, self.floor.resolution))
         self._client.restoreState(self._rest_state)
         self._robot.place(float(x), float(y), math.atan2(math.sin(yaw), math.cos(yaw)))
+        self._body = None
         self._steps = 0
         self._progress_m = 0.0
         self._last_arc_length = self.track.progress(float(x), float(y))
@@ -230,6 +232,7 @@ class FwmrSimulation:
         self._robot.command_wheels(*robot.wheel_speeds(linear_x, angular_z))
         for _ in range(self.config.substeps):
             self._client.stepSimulation()
+        self._body = None
         self._steps += 1
         x, y, _ = self.pose
         arc_length = self.track.progress(x, y)
@@ -246,17 +249,20 @@ class FwmrSimulation:
 
     def camera_pose(self) -> CameraPose:
         """Return the camera's optical frame in the world."""
-        state = self._robot.state()
+        state = self.body_state()
         return self.camera.pose_in_world(state.position, state.rotation)
 
     def body_state(self) -> robot.BodyState:
         """Return the true pose and body-frame velocity of ``base_link``."""
-        return self._robot.state()
+        # Read once per step: pose, render and ground truth all need it.
+        if self._body is None:
+            self._body = self._robot.state()
+        return self._body
 
     @property
     def pose(self) -> Tuple[float, float, float]:
         """Return ``base_link``'s planar world pose: x and y in metres, yaw in radians."""
-        state = self._robot.state()
+        state = self.body_state()
         return float(state.position[0]), float(state.position[1]), state.yaw
 
     @property
@@ -271,7 +277,7 @@ class FwmrSimulation:
 
     def ground_truth(self) -> GroundTruth:
         """Return the true cross-track error and progress at the current pose."""
-        state = self._robot.state()
+        state = self.body_state()
         footprint = self.camera.footprint_centre(
             self.camera.pose_in_world(state.position, state.rotation))
         lap_fraction = self._progress_m / self.track.length

@@ -2,13 +2,15 @@
 The perception node: camera frames in; the line error, the DQN state and a debug view out.
 
 Subscribes ``/camera/image_raw`` (sensor QoS, a short queue so that a flood drops frames instead
-of growing memory). For every readable frame publishes, with the frame's own header:
+of growing memory). For every readable frame publishes, with the frame's own header, the state
+first (what a lockstep trainer waits for):
 
 * ``/line_error`` (``geometry_msgs/PointStamped``): ``point.x`` the paper's error
   ``X_setpoint - X_feedback`` in px of a 480-px-wide frame (NaN when lost), ``point.y`` the
   setpoint x (NaN when lost), ``point.z`` 1.0 when the line is seen, 0.0 when lost;
 * ``/line_camera/moment_error`` (same layout): the image-moment error ``centroid_x -
-  X_feedback``, ``point.y`` the centroid x; what the VNS baseline servoes on;
+  X_feedback``, ``point.y`` the centroid x; what the VNS baseline servoes on; only while
+  someone subscribes;
 * ``/line_camera/state`` (``sensor_msgs/Image`` mono8, 84 x 84): the DQN state;
 * ``/line_camera/debug_image`` (rgb8): the frame with the rectangle, setpoint and feedback
   drawn, only while someone subscribes (drawing costs more than measuring).
@@ -146,11 +148,14 @@ class LineCameraNode(Node):
             self._bad_frames.report(error.kind, str(error))
             return None
         measurement, state = self.perception.process(gray)
+        # What a lockstep controller waits for goes out first; the feature most graphs do not
+        # use only when someone listens (every message costs the lockstep loop time).
+        self._state_pub.publish(ndarray_to_image(state, 'mono8', msg.header))
         self._error_pub.publish(error_message(msg.header, measurement.error_px,
                                               measurement.setpoint_x, measurement.seen))
-        self._moment_pub.publish(error_message(msg.header, measurement.centroid_error_px,
-                                               measurement.centroid_x, measurement.seen))
-        self._state_pub.publish(ndarray_to_image(state, 'mono8', msg.header))
+        if self._moment_pub.get_subscription_count() > 0:
+            self._moment_pub.publish(error_message(msg.header, measurement.centroid_error_px,
+                                                   measurement.centroid_x, measurement.seen))
         if self._debug_pub.get_subscription_count() > 0:
             debug = annotate(image_to_rgb(msg), measurement, self.perception.config)
             self._debug_pub.publish(ndarray_to_image(debug, 'rgb8', msg.header))

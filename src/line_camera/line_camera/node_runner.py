@@ -9,6 +9,8 @@ slices so the request is seen within 0.1 s even when no message arrives. Then
 context shut down.
 """
 
+import ctypes
+import ctypes.util
 import os
 import signal
 import sys
@@ -24,6 +26,10 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 SPIN_SLICE_S = 0.1
+# glibc mallopt parameters and the values keep_freed_memory sets.
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
+_HEAP_SETTINGS = ((_M_MMAP_THRESHOLD, 16 << 20), (_M_TRIM_THRESHOLD, 64 << 20),
+                  (_M_TOP_PAD, 16 << 20))
 # 'events' (default) or 'single': see make_executor.
 EXECUTOR_VARIABLE = 'LINE_FOLLOW_EXECUTOR'
 
@@ -40,6 +46,25 @@ def make_executor() -> Executor:
     if os.environ.get(EXECUTOR_VARIABLE, 'events') == 'single':
         return SingleThreadedExecutor()
     return EventsExecutor()
+
+
+def keep_freed_memory() -> bool:
+    """
+    Make glibc keep freed heap memory for reuse; return whether it could (False off glibc).
+
+    Every camera frame (518 KB at 480 x 360 rgb8) passes through several buffers of that size
+    per process and step (CDR, C message, Python array). By default glibc serves each from
+    fresh pages (mmap, or growing and trimming the heap) that the kernel must fault in and
+    zero every time; measured in the lockstep graph that cost line_camera about a quarter of
+    its CPU per step. Call this before the first message.
+    """
+    name = ctypes.util.find_library('c')
+    if name is None:
+        return False
+    libc = ctypes.CDLL(name)
+    if not hasattr(libc, 'mallopt'):
+        return False
+    return all(libc.mallopt(option, value) == 1 for option, value in _HEAP_SETTINGS)
 
 
 class _StopRequest:
@@ -76,6 +101,7 @@ def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequenc
     if '-h' in user_args or '--help' in user_args:
         print(usage(name, summary, parameters or {}))
         return 0
+    keep_freed_memory()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     # A flag, not an exception: raised inside a callback, KeyboardInterrupt would be logged
     # by the executor as a callback failure with a traceback.
