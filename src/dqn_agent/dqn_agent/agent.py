@@ -95,18 +95,16 @@ class _Learner:
         self.stats = AgentStats()
 
     def _tensors(self, batch: Batch) -> tuple[torch.Tensor, ...]:
-        states = torch.from_numpy(batch.states)
-        next_states = torch.from_numpy(batch.next_states)
-        actions = batch.actions
+        states, next_states, actions = batch.states, batch.next_states, batch.actions
         if self.mirror_map is not None:
+            # In place on the batch's own copies, only the chosen rows (a masked torch.where
+            # over the whole batch cost 5% of an update).
             flip = self.mirror_rng.random(len(actions)) < 0.5
-            rows = torch.from_numpy(flip)[:, None, None, None]
-            states = torch.where(rows, states.flip(-1), states)
-            next_states = torch.where(rows, next_states.flip(-1), next_states)
+            states[flip] = states[flip, ..., ::-1]
+            next_states[flip] = next_states[flip, ..., ::-1]
             actions = np.where(flip, self.mirror_map[actions], actions)
-        return tuple(tensor.to(self.device) for tensor in (
-            states, torch.from_numpy(actions), torch.from_numpy(batch.returns), next_states,
-            torch.from_numpy(batch.discounts)))
+        return tuple(torch.from_numpy(array).to(self.device) for array in (
+            states, actions, batch.returns, next_states, batch.discounts))
 
     def update(self) -> None:
         """Sample a minibatch, take one Adam step, copy the target network when due."""

@@ -142,7 +142,7 @@ def test_mirror_augmentation_flips_frames_and_swaps_left_and_right():
         flips = np.random.default_rng()
         flips.bit_generator.state = rng_state
         flipped = flips.random(64) < 0.5
-        states, actions, _, next_states, _ = learner._tensors(batch)
+        states, actions, _, next_states, _ = learner._tensors(copy.deepcopy(batch))
         assert 0 < flipped.sum() < 64
         for row in range(64):
             mirror = flipped[row]
