@@ -2,14 +2,17 @@
 """
 Training throughput: the ROS graph in lockstep against the same work in one process.
 
-Three trainers run one after the other on this machine with the same DQN settings (one batch-32
+Four trainers run one after the other on this machine with the same DQN settings (one batch-32
 update per 4 environment steps after the warm-up), simulator, perception and reward:
 
 * the ROS graph of ``ros2 run dqn_agent train``: simulator, perception, monitor and agent in
   separate processes, talking over DDS in lockstep, learning overlapped with acting (in the
   learner process by default; ``--set learner=thread`` to compare);
-* one process with the same overlap (``learner=thread``), no ROS;
-* one process strictly serially (``learner=sync``: every update inline between two steps).
+* no ROS, simulator, perception and agent in one process and the learner in another
+  (``learner=process``, as in the graph);
+* one process with learning overlapped in a thread (``learner=thread``), no ROS;
+* one process strictly serially (``learner=sync``: every update inline between two steps), the
+  baseline the graph is held to.
 
 The figure is environment steps per second while learning, read from each run's
 ``episodes.csv`` (steps and wall time at the end of each episode), so start-up and the warm-up
@@ -99,11 +102,11 @@ def run_graph(work: Path, overrides: dict, learning_starts: int) -> tuple:
 
 
 def main(argv=None) -> int:
-    """Run the three trainers and print their throughput."""
+    """Run the four trainers and print their throughput."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--steps', type=int, default=8000)
     parser.add_argument('--warmup', type=int, default=1000, help='steps before the first update')
-    parser.add_argument('--repeat', type=int, default=1, help='rounds of the three runs')
+    parser.add_argument('--repeat', type=int, default=1, help='rounds of the four runs')
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         help='override a DQN hyperparameter in every run')
     args = parser.parse_args(argv)
@@ -125,7 +128,8 @@ def main(argv=None) -> int:
             print(error, file=sys.stderr)
             return 1
         results = [('ROS graph, lockstep (4 processes, DDS)', graph)]
-        for learner, name in (('thread', 'one process, learning overlapped (no ROS)'),
+        for learner, name in (('process', 'no ROS, learner process'),
+                              ('thread', 'one process, learner thread (no ROS)'),
                               ('sync', 'one process, serial (no ROS)')):
             config = preset('default', **one_process, learner=learner)
             run_dir = work / f'round{round_index}' / learner
@@ -136,8 +140,8 @@ def main(argv=None) -> int:
         print('  graph CPU per step: ' + ', '.join(
             f'{name} {ms:.2f} ms' for name, ms in sorted(cpu_ms.items()))
             + f' (total {sum(cpu_ms.values()):.2f} ms)')
-        print(f'  graph / one process overlapped: {graph[0] / results[1][1][0]:.2f}, '
-              f'graph / one process serial: {graph[0] / results[2][1][0]:.2f}')
+        print('  graph / ' + ', graph / '.join(
+            f'{name}: {graph[0] / rate:.2f}' for name, (rate, _, _) in results[1:]))
     return 0
 
 
