@@ -453,30 +453,32 @@ class DqnAgent:
         mirror = (np.asarray(mirror_map, dtype=np.int64)
                   if config.mirror_augmentation else None)
         self.learner_mode = config.learner
-        needed = ReplayBuffer.shared_bytes(config.replay_capacity)
-        # Twice the ring: room for the checkpoints' tensors that pass through shared memory too.
-        if self.learner_mode == 'process' and _shared_memory_free() < 2 * needed:
-            warnings.warn(f'learner=process needs {needed / 2**20:.0f} MiB of shared memory '
-                          f'for the replay memory, {SHARED_MEMORY_DIR} has '
-                          f'{_shared_memory_free() / 2**20:.0f} MiB free: learning in a thread '
-                          'instead (enlarge it, e.g. docker run --shm-size, to use a process)')
-            self.learner_mode = 'thread'
+        if self.learner_mode == 'process':
+            # Twice the ring: room for the checkpoints' tensors that pass through shared
+            # memory too.
+            needed, free = self.replay.nbytes, _shared_memory_free()
+            if free < 2 * needed:
+                warnings.warn(f'learner=process needs {needed / 2**20:.0f} MiB of shared '
+                              f'memory for the replay memory, {SHARED_MEMORY_DIR} has '
+                              f'{free / 2**20:.0f} MiB free: learning in a thread instead '
+                              '(enlarge it, e.g. docker run --shm-size, to use a process)')
+                self.learner_mode = 'thread'
         self._learner: _Learner | None = None
+        self._replay_lock = threading.Lock()
+        self._acting_lock = threading.Lock()
         if self.learner_mode == 'process':
             context = torch.multiprocessing.get_context('spawn')
-            self._replay_lock = context.Lock()
-            self._acting_lock = context.Lock()
+            replay_lock, acting_lock = context.Lock(), context.Lock()
             try:
                 self._schedule = _ProcessSchedule(config, self.online, self.replay, context,
-                                                  self._replay_lock, self._acting_lock,
-                                                  mirror, self.device)
+                                                  replay_lock, acting_lock, mirror,
+                                                  self.device)
+                self._replay_lock, self._acting_lock = replay_lock, acting_lock
             except (OSError, RuntimeError) as error:  # e.g. a file size limit (ulimit -f)
                 warnings.warn(f'learner=process: cannot share memory with a learner process '
                               f'({error}); learning in a thread instead')
                 self.learner_mode = 'thread'
         if self.learner_mode == 'thread':
-            self._replay_lock = threading.Lock()
-            self._acting_lock = threading.Lock()
             learning_net = QNetwork(config.frame_stack, n_actions).to(self.device)
             learning_net.load_state_dict(self.online.state_dict())
             self._learner = _Learner(config, learning_net, self.replay, self._replay_lock,
@@ -484,8 +486,6 @@ class DqnAgent:
             self._schedule = _ThreadSchedule(self._learner, self.online, self._acting_lock,
                                              config.torch_threads)
         elif self.learner_mode == 'sync':
-            self._replay_lock = threading.Lock()
-            self._acting_lock = threading.Lock()
             self._learner = _Learner(config, self.online, self.replay, self._replay_lock,
                                      mirror, self.device)
             self._schedule = _SyncSchedule(self._learner)

@@ -117,11 +117,10 @@ class ReplayBuffer:
     def _written(self, value: int) -> None:
         self._cursor[0] = value
 
-    @staticmethod
-    def shared_bytes(capacity: int, frame_shape: tuple[int, int] = (84, 84)) -> int:
-        """Return the shared memory :meth:`share_memory` takes for a ring of this size."""
-        # frame + action, episode step (int64) + reward (float32) + three flags, per slot
-        return capacity * (int(np.prod(frame_shape)) + 8 + 8 + 4 + 3) + 8
+    @property
+    def nbytes(self) -> int:
+        """Return the bytes the ring's arrays take (what :meth:`share_memory` moves)."""
+        return sum(getattr(self, name).nbytes for name in _RING_FIELDS)
 
     def share_memory(self) -> dict[str, torch.Tensor]:
         """
