@@ -33,7 +33,7 @@ import time
 
 from dqn_agent.config import preset
 from dqn_agent.inprocess import parse_assignment, train_in_process
-from line_camera.node_runner import keep_freed_memory
+from line_camera.node_runner import prepare_process
 from line_camera.testing import child_processes, isolate_ros_graph, NodeProcess
 
 POLL_PERIOD_S = 0.1
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
     work = Path(tempfile.mkdtemp(prefix='throughput_'))
     isolate_ros_graph()
     # The graph's nodes do the same for themselves (line_camera.node_runner).
-    keep_freed_memory()
+    prepare_process()
 
     print(f'settings: {", ".join(f"{key}={value}" for key, value in sorted(overrides.items()))}')
     print(f'{"trainer":<48} {"steps/s":>8} {"steps":>7} {"seconds":>8}')

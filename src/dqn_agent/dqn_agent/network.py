@@ -2,6 +2,10 @@
 
 import torch
 from torch import nn
+from torch.nn import functional
+
+# Frames are uint8 levels; the network sees them scaled to [0, 1].
+INPUT_SCALE = 1.0 / 255.0
 
 
 class QNetwork(nn.Module):
@@ -41,4 +45,15 @@ class QNetwork(nn.Module):
 
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         """Return Q-values ``(batch, n_actions)`` for uint8 states ``(batch, C, H, W)``."""
-        return self.head(self.features(states.float() / 255.0))
+        # The levels 0..255 are exact in bfloat16 too, so under autocast the frames go straight
+        # to the compute type, and the [0, 1] scaling is folded into the first convolution's
+        # weights: converting and dividing the batch's pixels cost a fifth of an update.
+        device = states.device.type
+        dtype = (torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device)
+                 else torch.float32)
+        first, *rest = self.features
+        features = functional.conv2d(states.to(dtype), first.weight * INPUT_SCALE, first.bias,
+                                     first.stride)
+        for layer in rest:
+            features = layer(features)
+        return self.head(features)

@@ -24,7 +24,7 @@ from typing import Optional
 
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import image_to_mono, ImageConversionError
-from line_camera.node_runner import keep_freed_memory, make_executor
+from line_camera.node_runner import make_executor, prepare_process
 from line_camera.parameters import declare_parameters
 from line_camera.perception import LineMeasurement
 from rcl_interfaces.srv import SetParameters
@@ -349,7 +349,7 @@ def main(args=None) -> int:
         if len(stop_signal) > 1:
             sys.stderr.write('\nstill saving the checkpoint, please wait...\n')
 
-    keep_freed_memory()
+    prepare_process()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)

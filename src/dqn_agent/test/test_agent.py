@@ -90,8 +90,9 @@ def test_updates_move_q_toward_a_fixed_target(loss):
 
 @pytest.mark.parametrize('double_dqn', [False, True])
 def test_first_update_uses_the_documented_target(double_dqn):
+    # fp32 like the reference below: the formula is under test, not bfloat16's rounding.
     config = small_config(double_dqn=double_dqn, loss='mse_half', n_step=2, gamma=0.9,
-                          learning_starts=10**6, batch_size=32)
+                          learning_starts=10**6, batch_size=32, bf16_autocast=False)
     with DqnAgent(config, 3) as agent:
         run(agent, ToyTask(5), 300)
         learner = agent._learner

@@ -36,3 +36,18 @@ def test_uint8_input_is_scaled_to_unit_range_inside():
     expected = network.head(network.features(frames.float() / 255.0))
     assert torch.allclose(network(frames), expected)
     assert network(frames).shape == (5, 3)
+
+
+def test_bfloat16_autocast_keeps_the_unit_range_scaling():
+    torch.manual_seed(0)
+    network = QNetwork(1, 3)
+    frames = torch.randint(0, 256, (8, 1, 84, 84), dtype=torch.uint8)
+    expected = network.head(network.features(frames.float() / 255.0))
+    with torch.autocast('cpu', dtype=torch.bfloat16):
+        q_values = network(frames)
+    assert q_values.dtype == torch.bfloat16
+    # bfloat16 keeps 8 significant bits: agreement to a few per cent of the Q-value spread.
+    tolerance = 0.05 * float(expected.abs().max())
+    assert torch.allclose(q_values.float(), expected, atol=tolerance)
+    q_values.float().sum().backward()
+    assert network.features[0].weight.grad is not None

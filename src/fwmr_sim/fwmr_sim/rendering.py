@@ -23,6 +23,7 @@ Renderers (same interface: ``render(pose) -> (H, W, 3) rgb uint8``):
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 import math
 import os
 from pathlib import Path
@@ -36,6 +37,11 @@ RENDERERS = ('fast', 'tiny')
 # Closer than anything the camera can see (0.2 m away at least) and farther than the top row.
 TINY_NEAR_PLANE = 0.01
 TINY_FAR_PLANE = 5.0
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
 
 
 @dataclass(frozen=True)
@@ -68,7 +74,8 @@ class CameraModel:
         """Focal length in pixels (the same along x and y)."""
         return (self.height / 2.0) / math.tan(self.vertical_fov / 2.0)
 
-    @property
+    # The fixed matrices are computed once (read-only): every step needs them.
+    @cached_property
     def intrinsics(self) -> np.ndarray:
         """
         Return the 3 x 3 camera matrix K.
@@ -77,22 +84,31 @@ class CameraModel:
         as OpenCV and ``sensor_msgs/CameraInfo`` count pixels.
         """
         f = self.focal_length
-        return np.array([[f, 0.0, (self.width - 1) / 2.0],
-                         [0.0, f, (self.height - 1) / 2.0],
-                         [0.0, 0.0, 1.0]])
+        return _read_only(np.array([[f, 0.0, (self.width - 1) / 2.0],
+                                    [0.0, f, (self.height - 1) / 2.0],
+                                    [0.0, 0.0, 1.0]]))
 
+    @cached_property
+    def _inverse_intrinsics(self) -> np.ndarray:
+        return _read_only(np.linalg.inv(self.intrinsics))
+
+    @cached_property
     def mount_rotation(self) -> np.ndarray:
         """Return the optical-frame-to-base_link rotation."""
         cos_t, sin_t = math.cos(self.tilt), math.sin(self.tilt)
         optical_z = np.array([cos_t, 0.0, -sin_t])
         optical_x = np.array([0.0, -1.0, 0.0])
-        return np.column_stack([optical_x, np.cross(optical_z, optical_x), optical_z])
+        return _read_only(np.column_stack([optical_x, np.cross(optical_z, optical_x),
+                                           optical_z]))
+
+    @cached_property
+    def _mount_offset(self) -> np.ndarray:
+        return _read_only(np.array([self.forward, 0.0, self.mount_height]))
 
     def pose_in_world(self, base_position: np.ndarray, base_rotation: np.ndarray) -> CameraPose:
         """Return the optical frame's world pose for a ``base_link`` pose."""
-        offset = np.array([self.forward, 0.0, self.mount_height])
-        return CameraPose(base_position + base_rotation @ offset,
-                          base_rotation @ self.mount_rotation())
+        return CameraPose(base_position + base_rotation @ self._mount_offset,
+                          base_rotation @ self.mount_rotation)
 
     def floor_homography(self, pose: CameraPose) -> np.ndarray:
         """Return H mapping a floor point (x, y, 1) (z = 0, world metres) to (u, v, 1) pixels."""
@@ -102,7 +118,7 @@ class CameraModel:
 
     def floor_point(self, pose: CameraPose, u: float, v: float) -> Optional[np.ndarray]:
         """Return the floor point (x, y) seen at pixel (u, v), or None above the horizon."""
-        ray = pose.rotation @ (np.linalg.inv(self.intrinsics) @ np.array([u, v, 1.0]))
+        ray = pose.rotation @ (self._inverse_intrinsics @ np.array([u, v, 1.0]))
         if ray[2] >= 0.0:
             return None
         return (pose.centre - ray * (pose.centre[2] / ray[2]))[:2]

@@ -5,9 +5,9 @@ Subscribes ``/cmd_vel`` (``geometry_msgs/Twist``; ``linear.x`` and ``angular.z``
 Publishes, all stamped with the simulation time, in this order (what a lockstep controller
 waits for first): ``/camera/image_raw`` (rgb8, sensor QoS, ``camera_optical_frame``),
 ``/ground_truth/track_error`` (``PointStamped``: x cross-track m, y progress m, z laps),
-``/camera/camera_info``, ``/odom`` (true pose, ``odom`` -> ``base_link``) and ``/clock``.
-Service ``~/reset`` (``std_srvs/Trigger``) starts a new episode and answers after its first
-frame is out.
+``/camera/camera_info``, ``/odom`` (true pose, ``odom`` -> ``base_link``) and ``/clock``; the
+ground truth, camera info and odometry only while someone subscribes. Service ``~/reset``
+(``std_srvs/Trigger``) starts a new episode and answers after its first frame is out.
 
 * ``mode: lockstep`` (training): every ``/cmd_vel`` advances exactly one control period and
   publishes the new frame. With no command for ``lockstep_republish_period`` s the last frame
@@ -118,7 +118,7 @@ class FwmrSimNode(Node):
         # /clock never jumps back and every frame's stamp is unique.
         self._episode_time_offset = 0.0
         self.episode = 0
-        self._last_messages = ()
+        self._image_msg: Optional[Image] = None
         self._last_publish = -math.inf
         self._latest_command: Tuple[float, float] = (0.0, 0.0)
         self._latest_command_time = -math.inf
@@ -223,39 +223,50 @@ class FwmrSimNode(Node):
         self._publish_step()
 
     def _publish_step(self) -> None:
-        """Publish the current step's messages, all stamped with the sim time."""
-        stamp = stamp_of(self._episode_time_offset + self.sim.sim_time)
-        frame = self.sim.render()
-        state = self.sim.body_state()
-        truth = self.sim.ground_truth()
+        """Render the current step's frame and publish it with the step's other messages."""
+        header = Header(stamp=stamp_of(self._episode_time_offset + self.sim.sim_time),
+                        frame_id=CAMERA_FRAME)
+        self._image_msg = ndarray_to_image(self.sim.render(), 'rgb8', header)
+        self._publish_again()
 
-        odometry = Odometry()
-        odometry.header = Header(stamp=stamp, frame_id=ODOM_FRAME)
-        odometry.child_frame_id = BASE_FRAME
-        pose = odometry.pose.pose
+    def _ground_truth_msg(self, stamp: Time) -> PointStamped:
+        truth = self.sim.ground_truth()
+        msg = PointStamped(header=Header(stamp=stamp, frame_id=TRACK_FRAME))
+        msg.point.x = truth.cross_track_m
+        msg.point.y = truth.progress_m
+        msg.point.z = float(truth.laps)
+        return msg
+
+    def _odometry_msg(self, stamp: Time) -> Odometry:
+        state = self.sim.body_state()
+        msg = Odometry(header=Header(stamp=stamp, frame_id=ODOM_FRAME),
+                       child_frame_id=BASE_FRAME)
+        pose = msg.pose.pose
         pose.position.x, pose.position.y, pose.position.z = (float(v) for v in state.position)
         (pose.orientation.x, pose.orientation.y, pose.orientation.z,
          pose.orientation.w) = state.quaternion
-        twist = odometry.twist.twist
+        twist = msg.twist.twist
         twist.linear.x, twist.linear.y, twist.linear.z = (
             float(v) for v in state.linear_velocity)
         twist.angular.x, twist.angular.y, twist.angular.z = (
             float(v) for v in state.angular_velocity)
-
-        ground_truth = PointStamped(header=Header(stamp=stamp, frame_id=TRACK_FRAME))
-        ground_truth.point.x = truth.cross_track_m
-        ground_truth.point.y = truth.progress_m
-        ground_truth.point.z = float(truth.laps)
-
-        camera_header = Header(stamp=stamp, frame_id=CAMERA_FRAME)
-        self._camera_info.header = camera_header
-        self._last_messages = (ndarray_to_image(frame, 'rgb8', camera_header), ground_truth,
-                               self._camera_info, odometry, ClockMsg(clock=stamp))
-        self._publish_again()
+        return msg
 
     def _publish_again(self) -> None:
-        for publisher, msg in zip(self._publishers, self._last_messages):
-            publisher.publish(msg)
+        """Publish the current step's messages, all stamped with the frame's sim time."""
+        image, ground_truth, camera_info, odometry, clock = self._publishers
+        header = self._image_msg.header
+        image.publish(self._image_msg)
+        # The others only while someone listens: in the lockstep training graph every message
+        # costs the loop time, and camera_info and odom have no subscriber there.
+        if ground_truth.get_subscription_count() > 0:
+            ground_truth.publish(self._ground_truth_msg(header.stamp))
+        if camera_info.get_subscription_count() > 0:
+            self._camera_info.header = header
+            camera_info.publish(self._camera_info)
+        if odometry.get_subscription_count() > 0:
+            odometry.publish(self._odometry_msg(header.stamp))
+        clock.publish(ClockMsg(clock=header.stamp))
         self._last_publish = time.monotonic()
 
     def _make_camera_info(self) -> CameraInfo:

@@ -181,6 +181,7 @@ class FwmrSimulation:
         client.changeDynamics(floor_body, -1, lateralFriction=robot.FLOOR_FRICTION)
         self._robot = robot.SkidSteerRobot(client)
         self._body: robot.BodyState | None = None
+        self._camera_pose: CameraPose | None = None
         self._renderer = make_renderer(config.renderer, client, self.camera, self.floor,
                                        floor_body, self._work_dir.name)
         for _ in range(round(SETTLE_TIME * config.physics_rate)):
@@ -215,7 +216,7 @@ class FwmrSimulation:
                 self.floor.origin, self.floor.resolution))
         self._client.restoreState(self._rest_state)
         self._robot.place(float(x), float(y), math.atan2(math.sin(yaw), math.cos(yaw)))
-        self._body = None
+        self._moved()
         self._steps = 0
         self._progress_m = 0.0
         self._last_arc_length = self.track.progress(float(x), float(y))
@@ -232,7 +233,7 @@ class FwmrSimulation:
         self._robot.command_wheels(*robot.wheel_speeds(linear_x, angular_z))
         for _ in range(self.config.substeps):
             self._client.stepSimulation()
-        self._body = None
+        self._moved()
         self._steps += 1
         x, y, _ = self.pose
         arc_length = self.track.progress(x, y)
@@ -249,8 +250,10 @@ class FwmrSimulation:
 
     def camera_pose(self) -> CameraPose:
         """Return the camera's optical frame in the world."""
-        state = self.body_state()
-        return self.camera.pose_in_world(state.position, state.rotation)
+        if self._camera_pose is None:
+            state = self.body_state()
+            self._camera_pose = self.camera.pose_in_world(state.position, state.rotation)
+        return self._camera_pose
 
     def body_state(self) -> robot.BodyState:
         """Return the true pose and body-frame velocity of ``base_link``."""
@@ -258,6 +261,11 @@ class FwmrSimulation:
         if self._body is None:
             self._body = self._robot.state()
         return self._body
+
+    def _moved(self) -> None:
+        """Forget the robot state read for the previous pose."""
+        self._body = None
+        self._camera_pose = None
 
     @property
     def pose(self) -> Tuple[float, float, float]:
@@ -278,8 +286,7 @@ class FwmrSimulation:
     def ground_truth(self) -> GroundTruth:
         """Return the true cross-track error and progress at the current pose."""
         state = self.body_state()
-        footprint = self.camera.footprint_centre(
-            self.camera.pose_in_world(state.position, state.rotation))
+        footprint = self.camera.footprint_centre(self.camera_pose())
         lap_fraction = self._progress_m / self.track.length
         return GroundTruth(
             cross_track_m=float(self.track.cross_track_error(*footprint, yaw=state.yaw)),

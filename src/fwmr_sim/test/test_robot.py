@@ -91,5 +91,5 @@ def test_urdf_camera_link_is_the_default_camera_mount(urdf_body):
     assert optical_axis[1] == pytest.approx(0.0, abs=1e-9)
     optical_link = link_indices(client, body, 12)[robot.CAMERA_OPTICAL_LINK]
     _, optical_rotation = link_in_base_link(client, body, optical_link)
-    np.testing.assert_allclose(optical_rotation, config.camera_model().mount_rotation(),
+    np.testing.assert_allclose(optical_rotation, config.camera_model().mount_rotation,
                                atol=1e-6)

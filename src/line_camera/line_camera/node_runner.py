@@ -16,6 +16,7 @@ import signal
 import sys
 from typing import Callable, Optional, Sequence
 
+import cv2
 from line_camera.parameters import ParameterTable
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -26,7 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 SPIN_SLICE_S = 0.1
-# glibc mallopt parameters and the values keep_freed_memory sets.
+# glibc mallopt parameters and the values prepare_process sets.
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
 _HEAP_SETTINGS = ((_M_MMAP_THRESHOLD, 16 << 20), (_M_TRIM_THRESHOLD, 64 << 20),
                   (_M_TOP_PAD, 16 << 20))
@@ -48,23 +49,28 @@ def make_executor() -> Executor:
     return EventsExecutor()
 
 
-def keep_freed_memory() -> bool:
+def prepare_process() -> None:
     """
-    Make glibc keep freed heap memory for reuse; return whether it could (False off glibc).
+    Set this process up as one of a graph's processes that share a few cores; call it first.
 
-    Every camera frame (518 KB at 480 x 360 rgb8) passes through several buffers of that size
-    per process and step (CDR, C message, Python array). By default glibc serves each from
-    fresh pages (mmap, or growing and trimming the heap) that the kernel must fault in and
-    zero every time; measured in the lockstep graph that cost line_camera about a quarter of
-    its CPU per step. Call this before the first message.
+    * glibc keeps freed heap memory for reuse. Every camera frame (518 KB at 480 x 360 rgb8)
+      passes through several buffers of that size per process and step (CDR, C message,
+      Python array). By default glibc serves each from fresh pages (mmap, or growing and
+      trimming the heap) that the kernel must fault in and zero every time; measured in the
+      lockstep graph that cost line_camera about a quarter of its CPU per step.
+    * OpenCV computes in the calling thread. Its worker pool (one thread per core) splits
+      each 480 x 360 warp or conversion across threads that another process is already
+      using: in the lockstep graph on 2 cores the workers cost fwmr_sim and line_camera
+      0.5 ms of CPU per step each, while the in-process task step takes 1.3 ms either way.
     """
+    cv2.setNumThreads(1)
     name = ctypes.util.find_library('c')
     if name is None:
-        return False
+        return
     libc = ctypes.CDLL(name)
-    if not hasattr(libc, 'mallopt'):
-        return False
-    return all(libc.mallopt(option, value) == 1 for option, value in _HEAP_SETTINGS)
+    if hasattr(libc, 'mallopt'):
+        for option, value in _HEAP_SETTINGS:
+            libc.mallopt(option, value)
 
 
 class _StopRequest:
@@ -101,7 +107,7 @@ def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequenc
     if '-h' in user_args or '--help' in user_args:
         print(usage(name, summary, parameters or {}))
         return 0
-    keep_freed_memory()
+    prepare_process()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     # A flag, not an exception: raised inside a callback, KeyboardInterrupt would be logged
     # by the executor as a callback failure with a traceback.
