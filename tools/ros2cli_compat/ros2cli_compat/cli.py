@@ -14,6 +14,7 @@ import sys
 from types import ModuleType
 from typing import Dict, List, Optional, Sequence, Union
 
+from ros2cli_compat.api.node import end_command
 from ros2cli_compat.real_ros2 import defer_to_other_ros2
 
 # command -> (help, the verb module for a command without verbs, or {verb: verb module})
@@ -133,4 +134,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     if verb_main is None:
         command_parsers.get(args._command, parser).print_help()
         return 0
-    return run_verb(verb_main, args)
+    status = run_verb(verb_main, args)
+    try:
+        end_command(status)
+    except KeyboardInterrupt:
+        return signal.SIGINT
+    return status

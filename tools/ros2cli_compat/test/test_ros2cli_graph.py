@@ -5,12 +5,14 @@ Each test runs this package's ``ros2`` as a subprocess on the test's ROS domain 
 ``reference_graph.py`` publishes what the reference output was captured from.
 """
 
+import os
 import re
 import time
 
 import pytest
-from ros2cli_support import (finish, load_reference, normalize, read_line, run_ros2, start_ros2,
-                             stop)
+from ros2cli_compat.api.node import TEARDOWN_TIMEOUT_S
+from ros2cli_support import (finish, load_reference, normalize, read_line, ros2_env, run_ros2,
+                             start_ros2, stop)
 
 # ros2cli ends a verb interrupted by Ctrl-C with exit status signal.SIGINT.
 INTERRUPTED = 2
@@ -44,6 +46,27 @@ def test_listing_verbs_print_as_ros2cli(reference_graph, name):
     assert result.stderr == ''
     assert normalize(result.stdout) == normalize(reference.output)
     assert result.returncode == reference.exit_status
+
+
+# Loaded by the ros2 process at start-up: its node's teardown then hangs as Fast DDS's
+# participant deletion sometimes does, inside C code that keeps the GIL.
+HANGING_TEARDOWN = """
+import ctypes
+import rclpy.node
+
+rclpy.node.Node.destroy_node = lambda node: ctypes.PyDLL(None).sleep(60)
+"""
+
+
+def test_a_command_whose_teardown_hangs_ends_with_its_exit_status(reference_graph, tmp_path):
+    (tmp_path / 'sitecustomize.py').write_text(HANGING_TEARDOWN)
+    reference = load_reference('echo_float')
+    started = time.monotonic()
+    search_path = os.pathsep.join(filter(None, (str(tmp_path), os.environ.get('PYTHONPATH'))))
+    result = run_ros2(*reference.arguments, env=ros2_env(PYTHONPATH=search_path))
+    assert (result.stdout, result.stderr) == (reference.output, '')
+    assert result.returncode == reference.exit_status
+    assert time.monotonic() - started >= TEARDOWN_TIMEOUT_S, 'the teardown did not hang'
 
 
 def test_echo_of_an_unknown_topic_without_type_fails_as_ros2cli(reference_graph):

@@ -2,8 +2,11 @@
 
 import argparse
 import os
+import sys
 import time
 from typing import Any, Optional
+
+from ros2cli_compat.api.exit_timer import exit_after
 
 HIDDEN_NODE_PREFIX = '_ros2cli'
 DEFAULT_SPIN_TIME_S = 0.5
@@ -15,6 +18,14 @@ DISCOVERY_TIMEOUT_S = 3.5
 # it has not changed for this long.
 GRAPH_SETTLE_S = 0.3
 POLL_PERIOD_S = 0.1
+# Deleting a participant can spin without end in Fast DDS 2.14: rmw_destroy_node waits in
+# DomainParticipant::set_listener for a discovery callback to finish, and the callback's thread
+# waits for the lock that the spinning loop keeps taking (seen once in a few hundred
+# `ros2 topic echo --once` run side by side on 2 busy cores). The spin holds the GIL. The
+# command's output is complete by then: past this limit the process ends with its exit status.
+TEARDOWN_TIMEOUT_S = 5.0
+# The nodes of this command, destroyed by end_command once the exit status is known.
+_command_nodes: list = []
 
 
 def add_node_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,13 +58,13 @@ def _graph_snapshot(node: Any) -> tuple:
 
 class DirectNode:
     """
-    A context manager that starts rclpy, creates a hidden node and waits for discovery.
+    Start rclpy, create the command's hidden node and wait for discovery.
 
     The node (attribute ``node``) is named ``_ros2cli_<pid>`` (hidden, as ros2cli's) unless
     ``node_name`` is given. Discovery runs for ``--spin-time``, and on (if
     ``wait_for_other_nodes``) while no other node is seen or the graph is still changing, up to
     ``discovery_deadline`` (a ``time.monotonic()`` value) that look-ups of a missing topic also
-    wait for. On leaving, the node is destroyed and rclpy shut down.
+    wait for. The node lives until :func:`end_command`.
     """
 
     def __init__(self, args: argparse.Namespace, node_name: Optional[str] = None,
@@ -67,6 +78,7 @@ class DirectNode:
             start_parameter_services=False,
             parameter_overrides=[
                 Parameter('use_sim_time', value=getattr(args, 'use_sim_time', False))])
+        _command_nodes.append(self.node)
         started = time.monotonic()
         spin_time = getattr(args, 'spin_time', DEFAULT_SPIN_TIME_S)
         self.discovery_deadline = started + max(spin_time, DISCOVERY_TIMEOUT_S)
@@ -82,11 +94,21 @@ class DirectNode:
                 break
             rclpy.spin_once(self.node, timeout_sec=POLL_PERIOD_S)
 
-    def __enter__(self) -> 'DirectNode':
-        return self
 
-    def __exit__(self, *exc_info) -> None:
-        import rclpy
+def end_command(exit_status: int) -> None:
+    """
+    Destroy the command's nodes and shut rclpy down, the last thing a command does.
 
-        self.node.destroy_node()
-        rclpy.try_shutdown()
+    Output is flushed first; should the teardown hang, the process ends with ``exit_status``
+    after ``TEARDOWN_TIMEOUT_S``.
+    """
+    if not _command_nodes:
+        return
+    import rclpy
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    exit_after(TEARDOWN_TIMEOUT_S, exit_status)
+    while _command_nodes:
+        _command_nodes.pop().destroy_node()
+    rclpy.try_shutdown()

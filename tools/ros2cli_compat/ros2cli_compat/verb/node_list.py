@@ -20,9 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> None:
     """Print the fully qualified name of every node, sorted."""
-    with DirectNode(args) as direct:
-        node = direct.node
-        full_names = [entry.full_name for entry in get_node_names(node, args.all)]
+    direct = DirectNode(args)
+    node = direct.node
+    full_names = [entry.full_name for entry in get_node_names(node, args.all)]
     if args.count_nodes:
         print(len(full_names))
     elif full_names:

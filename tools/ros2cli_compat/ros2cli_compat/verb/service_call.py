@@ -33,21 +33,21 @@ def main(args: argparse.Namespace) -> Optional[str]:
     service_class = get_service(args.service_type)
     request = service_class.Request()
     fill_message_from_yaml(request, args.values)
-    with DirectNode(args, wait_for_other_nodes=False) as direct:
-        node = direct.node
-        client = node.create_client(service_class, args.service_name)
-        if not client.service_is_ready():
-            print('waiting for service to become available...', flush=True)
-            while rclpy.ok() and not client.wait_for_service(timeout_sec=1.0):
-                pass
-        while rclpy.ok():
-            print(f'requester: making request: {request!r}\n', flush=True)
-            started = time.monotonic()
-            future = client.call_async(request)
-            rclpy.spin_until_future_complete(node, future)
-            if future.exception() is not None:
-                return f'Exception while calling service: {future.exception()!r}'
-            print(f'response:\n{future.result()!r}\n', flush=True)
-            if args.rate is None:
-                return None
-            time.sleep(max(0.0, started + 1.0 / args.rate - time.monotonic()))
+    direct = DirectNode(args, wait_for_other_nodes=False)
+    node = direct.node
+    client = node.create_client(service_class, args.service_name)
+    if not client.service_is_ready():
+        print('waiting for service to become available...', flush=True)
+        while rclpy.ok() and not client.wait_for_service(timeout_sec=1.0):
+            pass
+    while rclpy.ok():
+        print(f'requester: making request: {request!r}\n', flush=True)
+        started = time.monotonic()
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future)
+        if future.exception() is not None:
+            return f'Exception while calling service: {future.exception()!r}'
+        print(f'response:\n{future.result()!r}\n', flush=True)
+        if args.rate is None:
+            return None
+        time.sleep(max(0.0, started + 1.0 / args.rate - time.monotonic()))

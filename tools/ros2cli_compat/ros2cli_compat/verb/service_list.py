@@ -22,9 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> None:
     """Print the services of the graph (sorted), with their types when asked."""
-    with DirectNode(args) as direct:
-        node = direct.node
-        services = get_service_names_and_types(node, args.include_hidden_services)
+    direct = DirectNode(args)
+    node = direct.node
+    services = get_service_names_and_types(node, args.include_hidden_services)
     if args.count_services:
         print(len(services))
         return

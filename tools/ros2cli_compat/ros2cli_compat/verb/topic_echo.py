@@ -151,21 +151,21 @@ def main(args: argparse.Namespace) -> Optional[str]:
 
     printer = MessagePrinter(args)
     message_class = get_message(args.message_type) if args.message_type else None
-    with DirectNode(args) as direct:
-        node = direct.node
-        topic_name = expand_topic_name(node, args.topic_name)
-        if message_class is None:
-            message_class = get_msg_class(node, args.topic_name, direct.discovery_deadline)
-        if message_class is None:
-            return 'Could not determine the type for the passed topic'
-        qos = choose_qos(node, topic_name, args)
-        _subscribe(node, message_class, topic_name, printer, qos,
-                   report_lost=not args.no_lost_messages, raw=args.raw)
-        deadline = None if args.timeout is None else time.monotonic() + args.timeout
-        while rclpy.ok() and not (args.once and printer.printed):
-            timeout_s = SPIN_PERIOD_S
-            if deadline is not None:
-                timeout_s = min(timeout_s, deadline - time.monotonic())
-                if timeout_s <= 0:
-                    break
-            rclpy.spin_once(node, timeout_sec=timeout_s)
+    direct = DirectNode(args)
+    node = direct.node
+    topic_name = expand_topic_name(node, args.topic_name)
+    if message_class is None:
+        message_class = get_msg_class(node, args.topic_name, direct.discovery_deadline)
+    if message_class is None:
+        return 'Could not determine the type for the passed topic'
+    qos = choose_qos(node, topic_name, args)
+    _subscribe(node, message_class, topic_name, printer, qos,
+               report_lost=not args.no_lost_messages, raw=args.raw)
+    deadline = None if args.timeout is None else time.monotonic() + args.timeout
+    while rclpy.ok() and not (args.once and printer.printed):
+        timeout_s = SPIN_PERIOD_S
+        if deadline is not None:
+            timeout_s = min(timeout_s, deadline - time.monotonic())
+            if timeout_s <= 0:
+                break
+        rclpy.spin_once(node, timeout_sec=timeout_s)

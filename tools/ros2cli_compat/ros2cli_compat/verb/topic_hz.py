@@ -108,27 +108,27 @@ def main(args: argparse.Namespace) -> None:
 
     matches = compile_filter(args.filter_expr)
     meter = RateMeter(args.window_size)
-    with DirectNode(args) as direct:
-        node = direct.node
-        topic_name = expand_topic_name(node, args.topic_name)
-        message_class = get_msg_class(
-            node, args.topic_name, direct.discovery_deadline, blocking=True)
-        if message_class is None:
+    direct = DirectNode(args)
+    node = direct.node
+    topic_name = expand_topic_name(node, args.topic_name)
+    message_class = get_msg_class(
+        node, args.topic_name, direct.discovery_deadline, blocking=True)
+    if message_class is None:
+        return
+    clock = Clock(clock_type=ClockType.SYSTEM_TIME) if args.use_wtime else node.get_clock()
+
+    def on_message(msg) -> None:
+        if matches is not None and not matches(msg):
             return
-        clock = Clock(clock_type=ClockType.SYSTEM_TIME) if args.use_wtime else node.get_clock()
+        note = meter.add(clock.now().nanoseconds)
+        if note:
+            print(note, flush=True)
 
-        def on_message(msg) -> None:
-            if matches is not None and not matches(msg):
-                return
-            note = meter.add(clock.now().nanoseconds)
-            if note:
-                print(note, flush=True)
-
-        # Without a filter the message is never looked at: skip deserializing it.
-        node.create_subscription(message_class, topic_name, on_message, qos_profile_sensor_data,
-                                 raw=matches is None)
-        while rclpy.ok():
-            rclpy.spin_once(node, timeout_sec=0.5)
-            report = meter.report()
-            if report is not None:
-                print(report, flush=True)
+    # Without a filter the message is never looked at: skip deserializing it.
+    node.create_subscription(message_class, topic_name, on_message, qos_profile_sensor_data,
+                             raw=matches is None)
+    while rclpy.ok():
+        rclpy.spin_once(node, timeout_sec=0.5)
+        report = meter.report()
+        if report is not None:
+            print(report, flush=True)

@@ -34,15 +34,15 @@ def _print_endpoints(heading: str, topics: list, count_endpoints, noun: str) -> 
 
 def main(args: argparse.Namespace) -> None:
     """Print the topics of the graph (sorted), with their types when asked."""
-    with DirectNode(args) as direct:
-        node = direct.node
-        topics = get_topic_names_and_types(node, args.include_hidden_topics)
-        if args.count_topics:
-            print(len(topics))
-        elif args.verbose:
-            _print_endpoints('Published topics:', topics, node.count_publishers, 'publisher')
-            _print_endpoints(
-                'Subscribed topics:', topics, node.count_subscribers, 'subscriber')
-        else:
-            for name, types in topics:
-                print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+    direct = DirectNode(args)
+    node = direct.node
+    topics = get_topic_names_and_types(node, args.include_hidden_topics)
+    if args.count_topics:
+        print(len(topics))
+    elif args.verbose:
+        _print_endpoints('Published topics:', topics, node.count_publishers, 'publisher')
+        _print_endpoints(
+            'Subscribed topics:', topics, node.count_subscribers, 'subscriber')
+    else:
+        for name, types in topics:
+            print(f"{name} [{', '.join(types)}]" if args.show_types else name)

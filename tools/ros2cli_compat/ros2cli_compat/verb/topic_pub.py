@@ -58,35 +58,35 @@ def main(args: argparse.Namespace) -> Optional[str]:
     wait_for = args.wait_matching_subscriptions
     if wait_for is None:
         wait_for = 1 if times else 0
-    with DirectNode(args, node_name=args.node_name, wait_for_other_nodes=False) as direct:
-        node = direct.node
-        publisher = node.create_publisher(
-            type(message), expand_topic_name(node, args.topic_name), qos_profile_from_args(args))
-        print('publisher: beginning loop', flush=True)
-        if publisher.get_subscription_count() < wait_for:
-            print(f'Waiting for at least {wait_for} matching subscription(s)...', flush=True)
-            while rclpy.ok() and publisher.get_subscription_count() < wait_for:
-                rclpy.spin_once(node, timeout_sec=0.1)
-        if wait_for:
-            # Matching is seen from the publisher's side first: give the subscriber's side a
-            # moment to match too, or a reliable but volatile first message can be lost.
-            settle = time.monotonic() + MATCH_SETTLE_S
-            while rclpy.ok() and (remaining := settle - time.monotonic()) > 0:
-                rclpy.spin_once(node, timeout_sec=remaining)
-        published = 0
-
-        def publish() -> None:
-            nonlocal published
-            publisher.publish(message)
-            published += 1
-            if args.print > 0 and published % args.print == 0:
-                print(f'publishing #{published}: {message!r}\n', flush=True)
-
-        publish()
-        timer = node.create_timer(1.0 / args.rate, publish)
-        while rclpy.ok() and not (times and published >= times):
-            rclpy.spin_once(node, timeout_sec=0.5)
-        node.destroy_timer(timer)
-        deadline = time.monotonic() + args.keep_alive
-        while rclpy.ok() and (remaining := deadline - time.monotonic()) > 0:
+    direct = DirectNode(args, node_name=args.node_name, wait_for_other_nodes=False)
+    node = direct.node
+    publisher = node.create_publisher(
+        type(message), expand_topic_name(node, args.topic_name), qos_profile_from_args(args))
+    print('publisher: beginning loop', flush=True)
+    if publisher.get_subscription_count() < wait_for:
+        print(f'Waiting for at least {wait_for} matching subscription(s)...', flush=True)
+        while rclpy.ok() and publisher.get_subscription_count() < wait_for:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    if wait_for:
+        # Matching is seen from the publisher's side first: give the subscriber's side a
+        # moment to match too, or a reliable but volatile first message can be lost.
+        settle = time.monotonic() + MATCH_SETTLE_S
+        while rclpy.ok() and (remaining := settle - time.monotonic()) > 0:
             rclpy.spin_once(node, timeout_sec=remaining)
+    published = 0
+
+    def publish() -> None:
+        nonlocal published
+        publisher.publish(message)
+        published += 1
+        if args.print > 0 and published % args.print == 0:
+            print(f'publishing #{published}: {message!r}\n', flush=True)
+
+    publish()
+    timer = node.create_timer(1.0 / args.rate, publish)
+    while rclpy.ok() and not (times and published >= times):
+        rclpy.spin_once(node, timeout_sec=0.5)
+    node.destroy_timer(timer)
+    deadline = time.monotonic() + args.keep_alive
+    while rclpy.ok() and (remaining := deadline - time.monotonic()) > 0:
+        rclpy.spin_once(node, timeout_sec=remaining)
