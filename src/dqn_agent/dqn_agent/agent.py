@@ -108,6 +108,11 @@ class _Learner:
 
     def update(self) -> None:
         """Sample a minibatch, take one Adam step, copy the target network when due."""
+        # Adam's moment estimates of weights that get no gradient (dead ReLU units) decay
+        # through the subnormal range, where x86 arithmetic is many times slower: 15% of the
+        # optimizer state after 14k training steps, one update 22 instead of 19 ms. Flushed to
+        # zero in the thread that runs the update (they are far below Adam's eps anyway).
+        torch.set_flush_denormal(True)
         with self.replay_lock:
             batch = self.replay.sample(self.config.batch_size)
         states, actions, returns, next_states, discounts = self._tensors(batch)

@@ -1,6 +1,7 @@
 """DqnAgent: the update moves Q toward its target, seeds repeat, state round trips."""
 
 import copy
+import threading
 
 from dqn_agent.agent import DqnAgent, linear_epsilon, mirror_map_of
 from dqn_agent.config import DqnConfig
@@ -113,6 +114,47 @@ def test_first_update_uses_the_documented_target(double_dqn):
                                + torch.from_numpy(batch.discounts) * next_q - q) ** 2).mean()
         agent.update()
         assert agent.stats.last_loss == pytest.approx(float(expected), rel=1e-4)
+
+
+# A subnormal float32 (about 1e-39) and the float32 bit fields, handled as integers: float
+# arithmetic may flush subnormals (that is what is under test).
+SUBNORMAL_BITS = 0x000AE398
+EXPONENT_BITS = 0x7F800000
+MANTISSA_BITS = 0x007FFFFF
+
+
+def subnormal_count(tensors) -> int:
+    """Count the float32 values with a zero exponent and a non-zero mantissa."""
+    bits = [tensor.view(torch.int32) for tensor in tensors]
+    return sum(int((((value & EXPONENT_BITS) == 0) & ((value & MANTISSA_BITS) != 0)).sum())
+               for value in bits)
+
+
+def test_updates_leave_no_subnormal_moment_estimates():
+    # The moments of weights that get no gradient decay through the subnormal range, where x86
+    # arithmetic is many times slower. In a thread of its own: the flush is per thread.
+    counts = {}
+
+    def train_with_subnormal_moments() -> None:
+        config = small_config(learning_starts=10**6, n_step=1)
+        with DqnAgent(config, 3) as agent:
+            fill_terminal_transitions(agent, 20, reward=1.0)
+            agent.update()
+            moments = [value for state in agent._learner.optimizer.state.values()
+                       for name, value in state.items() if name.startswith('exp_avg')]
+            for moment in moments:
+                moment.view(torch.int32).fill_(SUBNORMAL_BITS)
+            counts['before'] = subnormal_count(moments)
+            agent.update()
+            counts['no gradient'] = sum(int((parameter.grad == 0).sum())
+                                        for parameter in agent._learner.net.parameters())
+            counts['after'] = subnormal_count(moments)
+
+    thread = threading.Thread(target=train_with_subnormal_moments)
+    thread.start()
+    thread.join()
+    assert counts['before'] > 0 and counts['no gradient'] > 0
+    assert counts['after'] == 0
 
 
 def test_target_network_copied_every_n_updates():
