@@ -66,8 +66,8 @@ class DqnConfig:
 
     seed: int = _param(0, 'Seed of network init, exploration, replay sampling and episode '
                           'plans: same seed and settings give the same run', 0, 2**31 - 1)
-    total_steps: int = _param(200_000, 'Environment steps to train for (measured: 23-25 '
-                                       'minutes at 136-147 steps/s through the ROS graph on '
+    total_steps: int = _param(200_000, 'Environment steps to train for (measured: 21-25 '
+                                       'minutes at 136-156 steps/s through the ROS graph on '
                                        '2 cores)', 1, 10**9)
     gamma: float = _param(0.99, 'Discount factor of future rewards', 0.0, 1.0)
     learning_rate: float = _param(1e-4, 'Adam learning rate', 1e-7, 1.0)
