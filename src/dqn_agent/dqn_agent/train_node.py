@@ -24,7 +24,7 @@ from typing import Optional
 
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import image_to_mono, ImageConversionError
-from line_camera.node_runner import make_executor, prepare_process
+from line_camera.node_runner import end_node, make_executor, prepare_process
 from line_camera.parameters import declare_parameters
 from line_camera.perception import LineMeasurement
 from rcl_interfaces.srv import SetParameters
@@ -409,9 +409,7 @@ def main(args=None) -> int:
             supervisor.stop()
         if session is not None:
             session.close()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        end_node(node)
 
 
 if __name__ == '__main__':

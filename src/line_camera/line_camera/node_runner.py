@@ -6,11 +6,12 @@ published afterwards: a motion node could not send its final zero Twist. :func:`
 therefore installs its own: SIGINT and SIGTERM only set a flag, and the executor spins in short
 slices so the request is seen within 0.1 s even when no message arrives. Then
 ``on_stop(node)`` runs while the context is still valid, the node is destroyed and the
-context shut down.
+context shut down (:func:`end_node`).
 """
 
 import ctypes
 import ctypes.util
+import faulthandler
 import os
 import signal
 import sys
@@ -33,6 +34,10 @@ _HEAP_SETTINGS = ((_M_MMAP_THRESHOLD, 16 << 20), (_M_TRIM_THRESHOLD, 64 << 20),
                   (_M_TOP_PAD, 16 << 20))
 # 'events' (default) or 'single': see make_executor.
 EXECUTOR_VARIABLE = 'LINE_FOLLOW_EXECUTOR'
+# Deleting a participant can spin without end in Fast DDS 2.14 (rmw_destroy_node waits in
+# DomainParticipant::set_listener for a discovery callback whose thread waits for the lock the
+# loop keeps taking; seen when several processes leave the graph at once), holding the GIL.
+TEARDOWN_TIMEOUT_S = 5.0
 
 
 def make_executor() -> Executor:
@@ -128,11 +133,23 @@ def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequenc
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            if on_stop is not None and rclpy.ok():
-                on_stop(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
+        if node is not None and on_stop is not None and rclpy.ok():
+            on_stop(node)
+        end_node(node)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     return 0
+
+
+def end_node(node: Optional[Node]) -> None:
+    """
+    Destroy ``node`` (if any) and shut rclpy down, never for longer than TEARDOWN_TIMEOUT_S.
+
+    Past that limit faulthandler's watchdog thread, which needs no GIL, prints where each
+    thread is and ends the process with exit code 1.
+    """
+    faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT_S, exit=True)
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown()
+    faulthandler.cancel_dump_traceback_later()
