@@ -149,7 +149,9 @@ def end_node(node: Optional[Node]) -> None:
     thread is and ends the process with exit code 1.
     """
     faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT_S, exit=True)
-    if node is not None:
-        node.destroy_node()
-    rclpy.try_shutdown()
-    faulthandler.cancel_dump_traceback_later()
+    try:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    finally:
+        faulthandler.cancel_dump_traceback_later()
