@@ -92,12 +92,12 @@ def pytest_report_header(config) -> str:
 def ros_node():
     """Yield an rclpy node in the default context; clean up the graph's leftovers after."""
     import rclpy
+    from line_camera.node_runner import end_node
 
     rclpy.init()
     node = rclpy.create_node('test_peer')
     yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
+    end_node(node)
     clean_stale_shm()
 
 
