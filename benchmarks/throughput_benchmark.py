@@ -2,25 +2,29 @@
 """
 Training throughput: the ROS graph in lockstep against the same work in one process.
 
-Four trainers run one after the other on this machine with the same DQN settings (one batch-32
-update per 4 environment steps after the warm-up), simulator, perception and reward:
+Trainers run one after the other on this machine with the same DQN settings (one batch-32
+update per 4 environment steps after the warm-up), simulator, perception and reward. By
+default, in each round:
 
-* the ROS graph of ``ros2 run dqn_agent train``: simulator, perception, monitor and agent in
-  separate processes, talking over DDS in lockstep, learning overlapped with acting (in the
-  learner process by default; ``--set learner=thread`` to compare);
-* no ROS, simulator, perception and agent in one process and the learner in another
-  (``learner=process``, as in the graph);
-* one process with learning overlapped in a thread (``learner=thread``), no ROS;
-* one process strictly serially (``learner=sync``: every update inline between two steps), the
-  baseline the graph is held to.
+* ``serial``: one process, strictly serially (``learner=sync``: every update inline between two
+  steps), the baseline the graph is held to; it runs first and last in the round, and the graph
+  is compared with the mean of the two, so a machine whose speed drifts does not favour either;
+* ``graph-bare``: the ROS graph of ``ros2 run dqn_agent train --no-monitor``: simulator,
+  perception and agent in separate processes talking over DDS in lockstep, learning overlapped
+  with acting in the learner process: the same work as ``serial``;
+* ``graph``: the whole graph of ``ros2 run dqn_agent train``, line_error_monitor included;
+* ``process``: no ROS, simulator, perception and agent in one process and the learner in
+  another (as in the graph);
+* ``thread`` (on request): one process, learning overlapped in a thread, no ROS.
 
 The figure is environment steps per second while learning, read from each run's
 ``episodes.csv`` (steps and wall time at the end of each episode), so start-up and the warm-up
-before the first update are left out. For the graph it also prints each process's CPU time per
+before the first update are left out. For the graphs it also prints each process's CPU time per
 environment step over the same stretch (from ``/proc``, sampled as episodes end).
 
     python benchmarks/throughput_benchmark.py --steps 8000
-    python benchmarks/throughput_benchmark.py --set bf16_autocast=false --repeat 2
+    python benchmarks/throughput_benchmark.py --set cpu_affinity=none --repeat 2
+    python benchmarks/throughput_benchmark.py --trainers serial,graph-bare,thread,serial
 """
 
 import argparse
@@ -72,11 +76,14 @@ def cpu_seconds(pids: dict) -> dict:
     return usage
 
 
-def run_graph(work: Path, overrides: dict, learning_starts: int) -> tuple:
+def run_graph(run_dir: Path, overrides: dict, learning_starts: int,
+              with_monitor: bool) -> tuple:
     """Train through the ROS graph; return (rate tuple, {process: CPU ms per step})."""
-    run_dir = work / 'graph'
-    train = NodeProcess('dqn_agent', 'train', ['--run-dir', str(run_dir), '--no-progress'],
-                        parameters=overrides, log_dir=work)
+    arguments = ['--run-dir', str(run_dir), '--no-progress']
+    if not with_monitor:
+        arguments.append('--no-monitor')
+    train = NodeProcess('dqn_agent', 'train', arguments, parameters=overrides,
+                        log_dir=run_dir.parent)
     first = last = None  # (steps, {process: CPU s}) when an episode ended after the warm-up
     seen = 0
     while train.is_running():
@@ -101,47 +108,82 @@ def run_graph(work: Path, overrides: dict, learning_starts: int) -> tuple:
     return learning_rate_of(run_dir, learning_starts), cpu_ms
 
 
+GRAPHS = {'graph-bare': ('ROS graph: simulator, perception, agent', False),
+          'graph': ('ROS graph of train, monitor included', True)}
+IN_PROCESS = {'process': ('no ROS, learner process', 'process'),
+              'thread': ('one process, learner thread (no ROS)', 'thread'),
+              'serial': ('one process, serial (no ROS)', 'sync')}
+
+
+def run_round(work: Path, trainers: list, overrides: dict, learning_starts: int) -> list:
+    """Run ``trainers`` in order; return ``[(name, label, rate tuple, CPU ms by process)]``."""
+    one_process = {key: value for key, value in overrides.items() if key != 'learner'}
+    results = []
+    for index, name in enumerate(trainers):
+        run_dir = work / f'{index}-{name}'
+        if name in GRAPHS:
+            label, with_monitor = GRAPHS[name]
+            rate, cpu_ms = run_graph(run_dir, overrides, learning_starts, with_monitor)
+        else:
+            label, learner = IN_PROCESS[name]
+            train_in_process(preset('default', **one_process, learner=learner), run_dir,
+                             report=None)
+            rate, cpu_ms = learning_rate_of(run_dir, learning_starts), {}
+        results.append((name, label, rate, cpu_ms))
+    return results
+
+
+def print_round(results: list) -> None:
+    """Print a round's rates, the graphs' CPU per step and their ratio to the serial runs."""
+    for _, label, (rate, steps, seconds), _ in results:
+        print(f'{label:<48} {rate:8.1f} {steps:7d} {seconds:8.1f}')
+    serial = [rate for name, _, (rate, _, _), _ in results if name == 'serial']
+    for name, label, (rate, _, _), cpu_ms in results:
+        if name not in GRAPHS:
+            continue
+        print(f'  {name} CPU per step: ' + ', '.join(
+            f'{process} {ms:.2f} ms' for process, ms in sorted(cpu_ms.items()))
+            + f' (total {sum(cpu_ms.values()):.2f} ms)')
+        if serial:
+            print(f'  {name} / serial (mean of {len(serial)} runs): '
+                  f'{rate / (sum(serial) / len(serial)):.2f}')
+
+
 def main(argv=None) -> int:
-    """Run the four trainers and print their throughput."""
+    """Run the rounds of trainers and print their throughput."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--steps', type=int, default=8000)
     parser.add_argument('--warmup', type=int, default=1000, help='steps before the first update')
-    parser.add_argument('--repeat', type=int, default=1, help='rounds of the four runs')
+    parser.add_argument('--repeat', type=int, default=1, help='rounds of the trainers')
+    parser.add_argument('--trainers', default='serial,graph-bare,graph,process,serial',
+                        help='comma-separated, in order: ' + ', '.join([*GRAPHS, *IN_PROCESS]))
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         help='override a DQN hyperparameter in every run')
     args = parser.parse_args(argv)
+    trainers = args.trainers.split(',')
+    unknown = sorted(set(trainers) - set(GRAPHS) - set(IN_PROCESS))
+    if unknown:
+        parser.error(f'unknown trainer(s): {", ".join(unknown)}')
     overrides = dict(parse_assignment(text) for text in args.set)
     overrides.update(total_steps=args.steps, learning_starts=args.warmup,
                      checkpoint_interval=10**9)
-    one_process = {key: value for key, value in overrides.items() if key != 'learner'}
     work = Path(tempfile.mkdtemp(prefix='throughput_'))
     isolate_ros_graph()
     # The graph's nodes do the same for themselves (line_camera.node_runner).
     prepare_process()
 
     print(f'settings: {", ".join(f"{key}={value}" for key, value in sorted(overrides.items()))}')
-    print(f'{"trainer":<48} {"steps/s":>8} {"steps":>7} {"seconds":>8}')
     for round_index in range(args.repeat):
+        print(f'{"trainer (round " + str(round_index + 1) + ")":<48} {"steps/s":>8} '
+              f'{"steps":>7} {"seconds":>8}')
         try:
-            graph, cpu_ms = run_graph(work / f'round{round_index}', overrides, args.warmup)
+            results = run_round(work / f'round{round_index}', trainers, overrides,
+                                args.warmup)
         except RuntimeError as error:
             print(error, file=sys.stderr)
             return 1
-        results = [('ROS graph, lockstep (4 processes, DDS)', graph)]
-        for learner, name in (('process', 'no ROS, learner process'),
-                              ('thread', 'one process, learner thread (no ROS)'),
-                              ('sync', 'one process, serial (no ROS)')):
-            config = preset('default', **one_process, learner=learner)
-            run_dir = work / f'round{round_index}' / learner
-            train_in_process(config, run_dir, report=None)
-            results.append((name, learning_rate_of(run_dir, args.warmup)))
-        for name, (rate, steps, seconds) in results:
-            print(f'{name:<48} {rate:8.1f} {steps:7d} {seconds:8.1f}')
-        print('  graph CPU per step: ' + ', '.join(
-            f'{name} {ms:.2f} ms' for name, ms in sorted(cpu_ms.items()))
-            + f' (total {sum(cpu_ms.values()):.2f} ms)')
-        print('  graph / ' + ', graph / '.join(
-            f'{name}: {graph[0] / rate:.2f}' for name, (rate, _, _) in results[1:]))
+        print_round(results)
+        sys.stdout.flush()  # a round takes minutes: show it when it is done
     return 0
 
 

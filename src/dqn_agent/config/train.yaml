@@ -39,4 +39,5 @@ dqn_agent:
     save_replay: false
     torch_threads: 1
     learner: process
+    cpu_affinity: auto
     bf16_autocast: true

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 from torch.nn import functional
 
+from . import cpu_placement
 from .config import DqnConfig
 from .network import QNetwork
 from .replay import Batch, FrameStack, ReplayBuffer
@@ -273,7 +274,8 @@ class _ThreadSchedule:
 
 def _learner_process_main(config: DqnConfig, n_actions: int, acting_parameters: list,
                           replay_arrays: dict, replay_lock, acting_lock,
-                          mirror_map: np.ndarray | None, device: str, connection) -> None:
+                          mirror_map: np.ndarray | None, device: str,
+                          cpus: set[int] | None, connection) -> None:
     """
     Run the learner process: answer 'update', 'state', 'load' and 'stop' requests in order.
 
@@ -282,6 +284,8 @@ def _learner_process_main(config: DqnConfig, n_actions: int, acting_parameters: 
     acting process is gone (its end of the pipe closes).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if cpus:
+        cpu_placement.pin_process(cpus)
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     device = torch.device(device)
@@ -325,7 +329,7 @@ class _ProcessSchedule:
 
     def __init__(self, config: DqnConfig, acting_net: QNetwork, replay: ReplayBuffer,
                  context, replay_lock, acting_lock, mirror_map: np.ndarray | None,
-                 device: torch.device) -> None:
+                 device: torch.device, cpus: set[int] | None = None) -> None:
         replay_arrays = replay.share_memory()
         acting_net.share_memory()
         self._connection, child_connection = context.Pipe()
@@ -333,7 +337,7 @@ class _ProcessSchedule:
             target=_learner_process_main, name='dqn-learner', daemon=True,
             args=(config, acting_net.n_actions,
                   [parameter.detach() for parameter in acting_net.parameters()],
-                  replay_arrays, replay_lock, acting_lock, mirror_map, str(device),
+                  replay_arrays, replay_lock, acting_lock, mirror_map, str(device), cpus,
                   child_connection))
         self.process.start()
         child_connection.close()
@@ -471,14 +475,21 @@ class DqnAgent:
         self._learner: _Learner | None = None
         self._replay_lock = threading.Lock()
         self._acting_lock = threading.Lock()
+        # The CPUs this process ran on before the agent placed it: close() gives them back.
+        self._initial_cpus: set[int] | None = None
         if self.learner_mode == 'process':
             context = torch.multiprocessing.get_context('spawn')
             replay_lock, acting_lock = context.Lock(), context.Lock()
+            placement = self._placement()
             try:
                 self._schedule = _ProcessSchedule(config, self.online, self.replay, context,
                                                   replay_lock, acting_lock, mirror,
-                                                  self.device)
+                                                  self.device, placement and placement[1])
                 self._replay_lock, self._acting_lock = replay_lock, acting_lock
+                if placement is not None:
+                    initial = cpu_placement.process_cpus()
+                    if cpu_placement.pin_process(placement[0]):
+                        self._initial_cpus = initial
             except (OSError, RuntimeError) as error:  # e.g. a file size limit (ulimit -f)
                 warnings.warn(f'learner=process: cannot share memory with a learner process '
                               f'({error}); learning in a thread instead')
@@ -497,6 +508,13 @@ class DqnAgent:
         self.steps = 0
         self.episodes = 0
         self._last_action: int | None = None
+
+    def _placement(self) -> tuple[set[int], set[int]] | None:
+        """Return (acting CPUs, learner CPUs) when cpu_affinity asks for them and they exist."""
+        available = cpu_placement.process_cpus()
+        if self.config.cpu_affinity != 'auto' or available is None:
+            return None
+        return cpu_placement.split_cpus(available, self.config.torch_threads)
 
     @property
     def epsilon(self) -> float:
@@ -596,8 +614,11 @@ class DqnAgent:
         self._last_action = None
 
     def close(self) -> None:
-        """Stop the learner thread or process (if any)."""
+        """Stop the learner thread or process (if any); this process gets its CPUs back."""
         self._schedule.close()
+        if self._initial_cpus is not None:
+            cpu_placement.pin_process(self._initial_cpus)
+            self._initial_cpus = None
 
     def __enter__(self) -> 'DqnAgent':
         """Use the agent as a context manager that closes it."""

@@ -53,6 +53,7 @@ LOSSES = ('mse_half', 'huber')
 ACTION_SET_NAMES = ('paper', 'wide')
 REWARD_NAMES = ('paper', 'corrected', 'precision')
 LEARNERS = ('sync', 'thread', 'process')
+CPU_AFFINITIES = ('auto', 'none')
 
 
 @dataclass
@@ -124,6 +125,11 @@ class DqnConfig:
                                      'process = in a learner process (shared-memory replay '
                                      'and weights; no GIL shared with acting)',
                           choices=LEARNERS)
+    cpu_affinity: str = _param('auto', 'With learner=process: auto = the learner process runs '
+                                       'on the last torch_threads CPUs and the acting process '
+                                       '(with the nodes it starts) on the others, where there '
+                                       'are more CPUs than torch_threads; none = the OS '
+                                       'places them', choices=CPU_AFFINITIES)
     bf16_autocast: bool = _param(True, 'Run updates under bfloat16 autocast where the CPU '
                                        'computes bf16 natively (AVX512-BF16 / AMX; measured '
                                        '13 ms instead of 23 ms per update here); elsewhere '

@@ -260,8 +260,15 @@ def _parse_arguments(argv) -> argparse.Namespace:
                         help='train against a graph that is already running (start no children)')
     parser.add_argument('--record', action='store_true',
                         help='record the graph to <run-dir>/recording.mcap (monitor option)')
+    parser.add_argument('--no-monitor', action='store_true',
+                        help='start no line_error_monitor (no /diagnostics, no monitor.csv): '
+                             'simulator, perception and agent alone, about 1 ms less CPU per '
+                             'step')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
-    return parser.parse_args(argv)
+    options = parser.parse_args(argv)
+    if options.record and options.no_monitor:
+        parser.error('--record is a monitor option: leave out --no-monitor')
+    return options
 
 
 def _run_dir(args: argparse.Namespace) -> Path:
@@ -277,19 +284,22 @@ def _run_dir(args: argparse.Namespace) -> Path:
     return RUNS_DIR / datetime.now().strftime('%Y%m%d-%H%M%S')
 
 
-def graph_children(config: DqnConfig, run_dir: Path, record: bool) -> list:
+def graph_children(config: DqnConfig, run_dir: Path, record: bool = False,
+                   with_monitor: bool = True) -> list:
     """Return the child processes a training run starts."""
     first_track = config.train_tracks[0]
     monitor = {'csv_path': str(run_dir / 'monitor.csv'), 'use_sim_time': True}
     if record:
         monitor['record_path'] = str(run_dir / 'recording.mcap')
-    return [
+    children = [
         ChildSpec(SIM_NODE, 'fwmr_sim', 'fwmr_sim',
                   {'mode': 'lockstep', 'track': first_track, 'seed': config.seed,
                    'reset_pose': 'random' if config.random_start else 'start'}),
         ChildSpec('line_camera', 'line_camera', 'line_camera', {'use_sim_time': True}),
-        ChildSpec('line_error_monitor', 'line_error_monitor', 'monitor', monitor),
     ]
+    if with_monitor:
+        children.append(ChildSpec('line_error_monitor', 'line_error_monitor', 'monitor', monitor))
+    return children
 
 
 class ProgressBar:
@@ -373,8 +383,8 @@ def main(args=None) -> int:
         bar.message(f'run directory: {run_dir} ({state}); '
                     f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
         if not options.attach:
-            supervisor = GraphSupervisor(graph_children(config, run_dir, options.record),
-                                         run_dir / 'logs')
+            children = graph_children(config, run_dir, options.record, not options.no_monitor)
+            supervisor = GraphSupervisor(children, run_dir / 'logs')
             supervisor.start(lambda child, code: node.stop(
                 f"child process '{child.spec.name}' ended unexpectedly ({describe_exit(code)}); "
                 f'its log: {child.log_path}', exit_code=1))

@@ -1,10 +1,12 @@
 """DqnAgent: the update moves Q toward its target, seeds repeat, state round trips."""
 
 import copy
+import os
 import threading
 
 from dqn_agent.agent import DqnAgent, linear_epsilon, mirror_map_of
 from dqn_agent.config import DqnConfig
+from dqn_agent.cpu_placement import process_cpus
 import numpy as np
 import pytest
 import torch
@@ -270,3 +272,29 @@ def test_without_enough_shared_memory_the_learner_runs_in_a_thread(monkeypatch):
         assert agent.learner_mode == 'thread'
         run(agent, ToyTask(4), 200)
         assert agent.stats.updates > 0
+
+
+def learner_and_own_cpus(agent: DqnAgent) -> tuple[set[frozenset], set[frozenset]]:
+    """Return the distinct CPU sets of the learner process's threads and of this process's."""
+    def of(pid) -> set[frozenset]:
+        sets = set()
+        for thread_id in os.listdir(f'/proc/{pid}/task'):
+            try:
+                sets.add(frozenset(os.sched_getaffinity(int(thread_id))))
+            except ProcessLookupError:
+                pass
+        return sets
+    return of(agent._schedule.process.pid), of('self')
+
+
+@pytest.mark.skipif(process_cpus() is None or len(process_cpus()) < 2, reason='needs 2 CPUs')
+def test_learner_process_runs_alone_on_the_last_cpu_until_the_agent_closes():
+    available = frozenset(process_cpus())
+    with DqnAgent(small_config(learner='process'), 3) as agent:
+        agent.get_state()  # answered by the learner process, which placed itself first
+        assert learner_and_own_cpus(agent) == ({frozenset({max(available)})},
+                                               {available - {max(available)}})
+    assert frozenset(process_cpus()) == available
+    with DqnAgent(small_config(learner='process', cpu_affinity='none'), 3) as agent:
+        agent.get_state()
+        assert learner_and_own_cpus(agent) == ({available}, {available})
