@@ -138,7 +138,7 @@ def print_round(results: list) -> None:
     for _, label, (rate, steps, seconds), _ in results:
         print(f'{label:<48} {rate:8.1f} {steps:7d} {seconds:8.1f}')
     serial = [rate for name, _, (rate, _, _), _ in results if name == 'serial']
-    for name, label, (rate, _, _), cpu_ms in results:
+    for name, _, (rate, _, _), cpu_ms in results:
         if name not in GRAPHS:
             continue
         print(f'  {name} CPU per step: ' + ', '.join(
