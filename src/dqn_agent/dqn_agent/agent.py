@@ -480,16 +480,15 @@ class DqnAgent:
         if self.learner_mode == 'process':
             context = torch.multiprocessing.get_context('spawn')
             replay_lock, acting_lock = context.Lock(), context.Lock()
-            placement = self._placement()
+            available = cpu_placement.process_cpus()
+            placement = self._placement(available)
             try:
                 self._schedule = _ProcessSchedule(config, self.online, self.replay, context,
                                                   replay_lock, acting_lock, mirror,
                                                   self.device, placement and placement[1])
                 self._replay_lock, self._acting_lock = replay_lock, acting_lock
-                if placement is not None:
-                    initial = cpu_placement.process_cpus()
-                    if cpu_placement.pin_process(placement[0]):
-                        self._initial_cpus = initial
+                if placement is not None and cpu_placement.pin_process(placement[0]):
+                    self._initial_cpus = available
             except (OSError, RuntimeError) as error:  # e.g. a file size limit (ulimit -f)
                 warnings.warn(f'learner=process: cannot share memory with a learner process '
                               f'({error}); learning in a thread instead')
@@ -509,9 +508,8 @@ class DqnAgent:
         self.episodes = 0
         self._last_action: int | None = None
 
-    def _placement(self) -> tuple[set[int], set[int]] | None:
+    def _placement(self, available: set[int] | None) -> tuple[set[int], set[int]] | None:
         """Return (acting CPUs, learner CPUs) when cpu_affinity asks for them and they exist."""
-        available = cpu_placement.process_cpus()
         if self.config.cpu_affinity != 'auto' or available is None:
             return None
         return cpu_placement.split_cpus(available, self.config.torch_threads)

@@ -30,6 +30,17 @@ def process_cpus() -> set[int] | None:
     return os.sched_getaffinity(0)
 
 
+def thread_cpu_sets(pid: int | str = 'self') -> set[frozenset[int]]:
+    """Return the distinct CPU sets that the threads of process ``pid`` may run on."""
+    sets = set()
+    for thread_id in os.listdir(f'/proc/{pid}/task'):
+        try:
+            sets.add(frozenset(os.sched_getaffinity(int(thread_id))))
+        except ProcessLookupError:
+            pass  # the thread ended meanwhile
+    return sets
+
+
 def pin_process(cpus: set[int]) -> bool:
     """
     Run every thread of this process on ``cpus`` (threads started later inherit it).

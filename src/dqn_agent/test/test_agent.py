@@ -1,12 +1,11 @@
 """DqnAgent: the update moves Q toward its target, seeds repeat, state round trips."""
 
 import copy
-import os
 import threading
 
 from dqn_agent.agent import DqnAgent, linear_epsilon, mirror_map_of
 from dqn_agent.config import DqnConfig
-from dqn_agent.cpu_placement import process_cpus
+from dqn_agent.cpu_placement import process_cpus, thread_cpu_sets
 import numpy as np
 import pytest
 import torch
@@ -276,15 +275,7 @@ def test_without_enough_shared_memory_the_learner_runs_in_a_thread(monkeypatch):
 
 def learner_and_own_cpus(agent: DqnAgent) -> tuple[set[frozenset], set[frozenset]]:
     """Return the distinct CPU sets of the learner process's threads and of this process's."""
-    def of(pid) -> set[frozenset]:
-        sets = set()
-        for thread_id in os.listdir(f'/proc/{pid}/task'):
-            try:
-                sets.add(frozenset(os.sched_getaffinity(int(thread_id))))
-            except ProcessLookupError:
-                pass
-        return sets
-    return of(agent._schedule.process.pid), of('self')
+    return thread_cpu_sets(agent._schedule.process.pid), thread_cpu_sets()
 
 
 @pytest.mark.skipif(process_cpus() is None or len(process_cpus()) < 2, reason='needs 2 CPUs')

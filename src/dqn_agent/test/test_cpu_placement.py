@@ -1,9 +1,8 @@
 """cpu_placement: the learner's CPUs are split off the end, pinning covers every thread."""
 
-import os
 import threading
 
-from dqn_agent.cpu_placement import pin_process, process_cpus, split_cpus
+from dqn_agent.cpu_placement import pin_process, process_cpus, split_cpus, thread_cpu_sets
 import pytest
 
 
@@ -12,17 +11,6 @@ def test_split_gives_the_learner_the_last_cpus_and_acting_the_rest():
     assert split_cpus({2, 5, 3, 7}, 2) == ({2, 3}, {5, 7})
     assert split_cpus({0}, 1) is None  # nothing would be left for acting
     assert split_cpus({0, 1}, 2) is None
-
-
-def thread_cpus() -> set[frozenset]:
-    """Return the distinct CPU sets of this process's threads."""
-    sets = set()
-    for thread_id in os.listdir('/proc/self/task'):
-        try:
-            sets.add(frozenset(os.sched_getaffinity(int(thread_id))))
-        except ProcessLookupError:
-            pass
-    return sets
 
 
 @pytest.mark.skipif(process_cpus() is None or len(process_cpus()) < 2, reason='needs 2 CPUs')
@@ -35,17 +23,17 @@ def test_pin_process_moves_threads_started_before_and_after():
         assert pin_process({min(available)})
         later = threading.Thread(target=release.wait)
         later.start()
-        assert thread_cpus() == {frozenset({min(available)})}
+        assert thread_cpu_sets() == {frozenset({min(available)})}
     finally:
         release.set()
         assert pin_process(available)
     earlier.join()
     later.join()
-    assert thread_cpus() == {frozenset(available)}
+    assert thread_cpu_sets() == {frozenset(available)}
 
 
 def test_a_refused_placement_is_a_warning_and_changes_nothing():
-    before = thread_cpus()
+    before = thread_cpu_sets()
     with pytest.warns(UserWarning, match='cannot run this process on CPUs'):
         assert not pin_process({100_000})
-    assert thread_cpus() == before
+    assert thread_cpu_sets() == before
