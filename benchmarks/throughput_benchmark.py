@@ -22,6 +22,12 @@ The figure is environment steps per second while learning, read from each run's
 before the first update are left out. For the graphs it also prints each process's CPU time per
 environment step over the same stretch (from ``/proc``, sampled as episodes end).
 
+A virtual machine's speed can change under a round (its host's other guests), so every run
+also shows how fast the machine was: ``probe ms``, the CPU time of one batch-32 forward and
+backward pass of the Q-network just before the run (the same on every run when the machine
+holds its speed), and ``steal %``, the share of CPU time the hypervisor gave to others during
+the run (``/proc/stat``).
+
     python benchmarks/throughput_benchmark.py --steps 8000
     python benchmarks/throughput_benchmark.py --set cpu_affinity=none --repeat 2
     python benchmarks/throughput_benchmark.py --trainers serial,graph-bare,thread,serial
@@ -35,12 +41,16 @@ import sys
 import tempfile
 import time
 
+from dqn_agent.agent import bf16_supported
 from dqn_agent.config import preset
 from dqn_agent.inprocess import parse_assignment, train_in_process
+from dqn_agent.network import QNetwork
 from line_camera.node_runner import prepare_process
 from line_camera.testing import child_processes, isolate_ros_graph, NodeProcess
+import torch
 
 POLL_PERIOD_S = 0.1
+PROBE_PASSES = 40
 
 
 def episode_rows(run_dir: Path) -> list:
@@ -108,6 +118,38 @@ def run_graph(run_dir: Path, overrides: dict, learning_starts: int,
     return learning_rate_of(run_dir, learning_starts), cpu_ms
 
 
+def probe_ms(bf16: bool) -> float:
+    """Return the CPU ms of one batch-32 forward and backward pass of the Q-network."""
+    torch.set_num_threads(1)
+    net = QNetwork(1, 3)
+    states = torch.randint(0, 256, (32, 1, 84, 84), dtype=torch.uint8)
+
+    def one_pass() -> None:
+        with torch.autocast('cpu', dtype=torch.bfloat16, enabled=bf16):
+            loss = net(states).float().square().mean()
+        loss.backward()
+
+    for _ in range(5):  # oneDNN picks and caches its kernels on the first passes
+        one_pass()
+    start = time.process_time()
+    for _ in range(PROBE_PASSES):
+        one_pass()
+    return (time.process_time() - start) * 1e3 / PROBE_PASSES
+
+
+def cpu_times() -> list:
+    """Return the machine's CPU time counters (the ``cpu`` line of ``/proc/stat``)."""
+    return [int(field) for field in Path('/proc/stat').read_text().split('\n')[0].split()[1:]]
+
+
+def steal_percent(before: list, after: list) -> float:
+    """Return the share of CPU time stolen by the hypervisor between two ``cpu_times()``."""
+    deltas = [end - start for start, end in zip(before, after)]
+    steal = deltas[7] if len(deltas) > 7 else 0
+    # guest and guest_nice (fields 9 and 10) are already counted in user and nice.
+    return 100.0 * steal / max(1, sum(deltas[:8]))
+
+
 GRAPHS = {'graph-bare': ('ROS graph: simulator, perception, agent', False),
           'graph': ('ROS graph of train, monitor included', True)}
 IN_PROCESS = {'process': ('no ROS, learner process', 'process'),
@@ -116,11 +158,18 @@ IN_PROCESS = {'process': ('no ROS, learner process', 'process'),
 
 
 def run_round(work: Path, trainers: list, overrides: dict, learning_starts: int) -> list:
-    """Run ``trainers`` in order; return ``[(name, label, rate tuple, CPU ms by process)]``."""
+    """
+    Run ``trainers`` in order.
+
+    Return ``[(name, label, rate tuple, CPU ms by process, (probe ms, steal %))]``.
+    """
     one_process = {key: value for key, value in overrides.items() if key != 'learner'}
+    bf16 = preset('default', **one_process).bf16_autocast and bf16_supported(torch.device('cpu'))
     results = []
     for index, name in enumerate(trainers):
         run_dir = work / f'{index}-{name}'
+        probe = probe_ms(bf16)
+        before = cpu_times()
         if name in GRAPHS:
             label, with_monitor = GRAPHS[name]
             rate, cpu_ms = run_graph(run_dir, overrides, learning_starts, with_monitor)
@@ -129,16 +178,16 @@ def run_round(work: Path, trainers: list, overrides: dict, learning_starts: int)
             train_in_process(preset('default', **one_process, learner=learner), run_dir,
                              report=None)
             rate, cpu_ms = learning_rate_of(run_dir, learning_starts), {}
-        results.append((name, label, rate, cpu_ms))
+        results.append((name, label, rate, cpu_ms, (probe, steal_percent(before, cpu_times()))))
     return results
 
 
 def print_round(results: list) -> None:
     """Print a round's rates, the graphs' CPU per step and their ratio to the serial runs."""
-    for _, label, (rate, steps, seconds), _ in results:
-        print(f'{label:<48} {rate:8.1f} {steps:7d} {seconds:8.1f}')
-    serial = [rate for name, _, (rate, _, _), _ in results if name == 'serial']
-    for name, _, (rate, _, _), cpu_ms in results:
+    for _, label, (rate, steps, seconds), _, (probe, steal) in results:
+        print(f'{label:<48} {rate:8.1f} {steps:7d} {seconds:8.1f} {probe:9.2f} {steal:7.1f}')
+    serial = [rate for name, _, (rate, _, _), _, _ in results if name == 'serial']
+    for name, _, (rate, _, _), cpu_ms, _ in results:
         if name not in GRAPHS:
             continue
         print(f'  {name} CPU per step: ' + ', '.join(
@@ -175,7 +224,7 @@ def main(argv=None) -> int:
     print(f'settings: {", ".join(f"{key}={value}" for key, value in sorted(overrides.items()))}')
     for round_index in range(args.repeat):
         print(f'{"trainer (round " + str(round_index + 1) + ")":<48} {"steps/s":>8} '
-              f'{"steps":>7} {"seconds":>8}')
+              f'{"steps":>7} {"seconds":>8} {"probe ms":>9} {"steal %":>7}')
         try:
             results = run_round(work / f'round{round_index}', trainers, overrides,
                                 args.warmup)
