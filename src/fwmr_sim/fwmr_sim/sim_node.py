@@ -290,7 +290,8 @@ class FwmrSimNode(Node):
 
 def main(args=None) -> int:
     """Run the simulator node until Ctrl-C; exit 1 with one error line on a bad setting."""
-    return run_node(NODE_NAME, FwmrSimNode, args)
+    return run_node(NODE_NAME, FwmrSimNode, args, summary=FwmrSimNode.__doc__,
+                    parameters=PARAMETERS)
 
 
 if __name__ == '__main__':

@@ -265,7 +265,8 @@ class LineErrorMonitorNode(Node):
 
 def main(args=None) -> int:
     """Run the monitor until Ctrl-C or SIGTERM; a bad setting exits 1 with one error line."""
-    return run_node(NODE_NAME, LineErrorMonitorNode, args)
+    return run_node(NODE_NAME, LineErrorMonitorNode, args,
+                    summary=LineErrorMonitorNode.__doc__, parameters=PARAMETERS)
 
 
 if __name__ == '__main__':
