@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from functools import cached_property
 import math
 from pathlib import Path
+import time
 from typing import NamedTuple
 import warnings
 
@@ -37,6 +38,12 @@ MAX_IMAGE_PIXELS = 40_000_000
 # Pillow's own guard refuses larger images on every decoding path, ours included.
 Image.MAX_IMAGE_PIXELS = MAX_IMAGE_PIXELS
 MAX_YAML_BYTES = 1 << 20
+# Longer names are no paths (PATH_MAX); error messages quote names up to this long.
+MAX_PATH_CHARS = 4096
+# Seconds a track file may take to load (tracing is linear in the image; this bounds the rest).
+LOAD_TIMEOUT_S = 30.0
+# Dead ends of the thinned line up to this many half widths long are sharp corners' spurs.
+SPUR_RATIO = 5.0
 # How far (m) a YAML start pose may be from the nearest line pixel, and how far its yaw
 # from the line's tangent.
 START_TOLERANCE = 0.05
@@ -644,17 +651,38 @@ def builtin_track(name: str, line_width: float = DEFAULT_LINE_WIDTH) -> Track:
     return _track_from_pieces(name, pieces, line_width)
 
 
-def resolve_track(spec: str) -> Track:
+def track_spec_file(spec: str) -> Path | None:
+    """Return the track YAML path a track spec names; None for built-ins and ``seed:N``."""
+    spec = str(spec).strip()
+    while spec.startswith('reversed:'):
+        spec = spec.removeprefix('reversed:').strip()
+    if spec in BUILTIN_TRACK_SPECS or spec.startswith('seed:'):
+        return None
+    if spec.endswith(('.yaml', '.yml')) or '/' in spec:
+        return Path(spec)
+    try:
+        return Path(spec) if Path(spec).exists() else None
+    except OSError:  # a name too long for the file system
+        return None
+
+
+def resolve_track(spec: str, *, confined: bool = False,
+                  timeout_s: float = LOAD_TIMEOUT_S) -> Track:
     """
     Return the track a command-line or parameter string names.
 
     ``'default'`` or another built-in name, ``'seed:N'`` (``generate_track(N)``), or a path
     to a track YAML file; a ``'reversed:'`` prefix on any of them gives the reversed track.
+    ``confined`` and ``timeout_s`` are those of :func:`load_track_yaml`.
     """
     spec = str(spec).strip()
+    if len(spec) > MAX_PATH_CHARS:
+        raise TrackError(f'track spec of {len(spec)} characters: longer than a path can be '
+                         f'({MAX_PATH_CHARS})')
     prefix = 'reversed:'
     if spec.startswith(prefix):
-        return resolve_track(spec[len(prefix):]).reversed()
+        return resolve_track(spec[len(prefix):], confined=confined,
+                             timeout_s=timeout_s).reversed()
     if spec in BUILTIN_TRACK_SPECS:
         return builtin_track(spec)
     if spec.startswith('seed:'):
@@ -662,8 +690,9 @@ def resolve_track(spec: str) -> Track:
         if not (text.isascii() and text.isdigit()):
             raise TrackError(f'bad track spec {spec!r}: seed:N needs a non-negative integer N')
         return generate_track(int(text))
-    if spec.endswith(('.yaml', '.yml')) or '/' in spec or Path(spec).exists():
-        return load_track_yaml(spec)
+    path = track_spec_file(spec)
+    if path is not None:
+        return load_track_yaml(path, confined=confined, timeout_s=timeout_s)
     raise TrackError(f'unknown track {spec!r}: give a built-in name '
                      f'({", ".join(BUILTIN_TRACKS)}), seed:N or a track YAML path, '
                      'optionally prefixed with reversed:')
@@ -717,36 +746,73 @@ class _MapYaml(NamedTuple):
 
 
 def _short(value) -> str:
-    text = repr(value)
+    """Describe a YAML value in about 40 characters, in time bounded whatever its size."""
+    scalars = (bool, int, float, type(None))
+    if isinstance(value, (str, bytes)):
+        text = repr(value[:40])
+    elif isinstance(value, scalars) or (
+            isinstance(value, list) and len(value) <= 4
+            and all(isinstance(item, scalars) for item in value)):
+        text = repr(value)
+    elif isinstance(value, (list, dict, set)):
+        return f'a {type(value).__name__} of {len(value)} item(s)'
+    else:
+        return f'a {type(value).__name__}'
     return text if len(text) <= 40 else text[:37] + '...'
 
 
+class _TrackYamlLoader(yaml.SafeLoader):
+    """
+    PyYAML's safe loader without aliases.
+
+    An alias (``*name``) repeats a node without copying it, so half a kilobyte of nested
+    aliases stands for billions of values: anything that walks them (a check, a repr) runs
+    for minutes. A track file has no use for them.
+    """
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            raise yaml.composer.ComposerError(
+                None, None, 'aliases (*name) are not allowed in a track file',
+                self.peek_event().start_mark)
+        return super().compose_node(parent, index)
+
+
 def _is_number(value) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer beyond any float
+        return False
 
 
-def _read_map_yaml(path: Path) -> _MapYaml:
+def _read_map_yaml(path: Path, confined: bool) -> _MapYaml:
     """Read and check a track YAML file (no image access yet)."""
     def fail(problem: str):
         raise TrackError(f'track file {path}: {problem}')
 
-    if not path.exists():
-        fail('not found')
-    if not path.is_file():
-        fail('is not a file')
     try:
+        if not path.exists():
+            fail('not found')
+        if not path.is_file():
+            fail('is not a file')
         size = path.stat().st_size
         if size > MAX_YAML_BYTES:
             fail(f'is {size} bytes, more than a track YAML ({MAX_YAML_BYTES} at most)')
-        document = yaml.safe_load(path.read_bytes())
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        problem = ' '.join(str(getattr(error, 'problem', None) or error).split())
-        fail(f'not valid YAML{where}: {problem}')
+        text = path.read_bytes()
     except OSError as error:
         fail(f'cannot be read ({error.strerror})')
+    try:
+        document = yaml.load(text, Loader=_TrackYamlLoader)
+    except (yaml.YAMLError, ValueError, RecursionError) as error:
+        # ValueError: an integer of more digits than Python converts; RecursionError: lists
+        # nested thousands deep.
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark is not None else ''
+        problem = ('nested too deeply' if isinstance(error, RecursionError) else
+                   ' '.join(str(getattr(error, 'problem', None) or error).split()))
+        fail(f'not valid YAML{where}: {problem[:200]}')
     if not isinstance(document, dict):
         fail(f'expected a mapping with keys image, resolution, origin, start; '
              f'got {type(document).__name__}')
@@ -768,8 +834,11 @@ def _read_map_yaml(path: Path) -> _MapYaml:
         return tuple(float(item) for item in value) + (0.0,) * (3 - len(value))
 
     image = document['image']
-    if not isinstance(image, str) or not image.strip():
+    if not isinstance(image, str) or not image.strip() or len(image) > MAX_PATH_CHARS:
         fail(f'image must be a file name, got {_short(image)}')
+    if confined and not _confined(Path(image), path.parent):
+        fail(f'image {_short(image)} refused: a track set at run time must name an image '
+             "inside its YAML's folder")
     resolution = number('resolution', 1e-4, 1.0)
     negate = document.get('negate', 0)
     if negate not in (0, 1):
@@ -795,7 +864,11 @@ def _read_map_image(path: Path, image_path: Path) -> np.ndarray:
     def fail(problem: str):
         raise TrackError(f'track file {path}: image {image_path.name!r} {problem}')
 
-    if not image_path.is_file():
+    try:
+        found = image_path.is_file()
+    except OSError:  # a name too long for the file system
+        found = False
+    if not found:
         fail(f'not found (looked for {image_path})')
     too_large = f'is too large for a track (over {MAX_IMAGE_PIXELS // 1_000_000} megapixels)'
     try:
@@ -818,9 +891,6 @@ def _read_map_image(path: Path, image_path: Path) -> np.ndarray:
 # Zhang-Suen thinning: each pixel's 8 neighbours P2..P9 (clockwise from north) form a code
 # with bit k for P(k + 2); a table per sub-iteration says which codes delete the pixel.
 _NEIGHBOURS = ((-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1))
-_CODE_KERNEL = np.zeros((3, 3), dtype=np.float32)
-for _bit, (_dr, _dc) in enumerate(_NEIGHBOURS):
-    _CODE_KERNEL[1 + _dr, 1 + _dc] = 1 << _bit
 
 
 def _thinning_tables() -> tuple[np.ndarray, np.ndarray]:
@@ -840,37 +910,100 @@ def _thinning_tables() -> tuple[np.ndarray, np.ndarray]:
 _THINNING_TABLES = _thinning_tables()
 
 
-def _thin(mask: np.ndarray) -> np.ndarray:
-    """Zhang-Suen thinning of a bool image with a zero border; returns a bool skeleton."""
+class _Deadline:
+    """The time a track load must end by; ``check()`` raises TrackError past it."""
+
+    def __init__(self, path: Path, timeout_s: float):
+        self.path, self.timeout_s = path, timeout_s
+        self.end = time.monotonic() + timeout_s
+
+    def check(self) -> None:
+        """Raise TrackError once the time is up."""
+        if time.monotonic() > self.end:
+            raise TrackError(
+                f'track file {self.path}: tracing the line took over {self.timeout_s:g} s; '
+                'a track image should show a line a few pixels wide, not filled areas')
+
+
+def _neighbour_offsets(width: int) -> np.ndarray:
+    """Return the flat-index offsets of the 8 neighbours P2..P9 in an image ``width`` wide."""
+    return np.array([dr * width + dc for dr, dc in _NEIGHBOURS], dtype=np.intp)
+
+
+def _distinct(indices: np.ndarray) -> np.ndarray:
+    """Return the distinct values of an index array, sorted (np.unique hashes, 10x slower)."""
+    indices = np.sort(indices)
+    keep = np.ones(indices.shape, dtype=bool)
+    keep[1:] = indices[1:] != indices[:-1]
+    return indices[keep]
+
+
+def _thin(mask: np.ndarray, deadline: _Deadline) -> np.ndarray:
+    """
+    Zhang-Suen thinning of a bool image with a zero border; returns a bool skeleton.
+
+    A pass deletes at once the candidates whose neighbourhood code its table marks. A pixel
+    whose neighbours did not change since the last pass of the same table cannot have become
+    deletable, so after the first two passes the candidates are only the neighbours of what
+    the two passes before deleted: each pixel is looked at a bounded number of times, and the
+    time is linear in the area instead of area times line thickness.
+    """
     image = mask.astype(np.uint8)
-    while True:
-        changed = False
-        for table in _THINNING_TABLES:
-            codes = cv2.filter2D(image, cv2.CV_32F, _CODE_KERNEL,
-                                 borderType=cv2.BORDER_CONSTANT).astype(np.uint8)
-            delete = table[codes] & (image == 1)
-            if delete.any():
-                image[delete] = 0
-                changed = True
-        if not changed:
-            return image.astype(bool)
+    flat = image.reshape(-1)
+    offsets = _neighbour_offsets(image.shape[1])
+    eroded = cv2.erode(image, np.ones((3, 3), dtype=np.uint8), borderType=cv2.BORDER_CONSTANT,
+                       borderValue=0)
+    candidates = previous = np.flatnonzero(image > eroded)
+    table = 0
+    while candidates.size:
+        deadline.check()
+        codes = np.packbits(flat[candidates[:, None] + offsets], axis=1, bitorder='little')
+        deleted = candidates[_THINNING_TABLES[table][codes[:, 0]]]
+        flat[deleted] = 0
+        touched = (deleted[:, None] + offsets).reshape(-1)
+        touched = _distinct(touched[flat[touched] == 1])
+        candidates = _distinct(np.concatenate([touched, previous[flat[previous] == 1]]))
+        previous = touched
+        table ^= 1
+    return image.astype(bool)
 
 
-def _prune_ends(skeleton: np.ndarray) -> np.ndarray:
-    """Remove pixels with fewer than two neighbours until none is left: only loops stay."""
+def _prune_ends(skeleton: np.ndarray, deadline: _Deadline) -> tuple[np.ndarray, list]:
+    """
+    Peel pixels with fewer than two neighbours off a skeleton until none is left.
+
+    Returns the loops that stay and the dead-end branches peeled off, each as ``(length in
+    px, flat indices of the loop pixels it grew from)``. Each round looks only at the
+    neighbours of what the round before removed, so the time is linear in the skeleton.
+    """
     image = skeleton.astype(np.uint8)
+    flat = image.reshape(-1)
+    offsets = _neighbour_offsets(image.shape[1])
     kernel = np.ones((3, 3), dtype=np.float32)
     kernel[1, 1] = 0.0
-    while True:
-        neighbours = cv2.filter2D(image, cv2.CV_32F, kernel, borderType=cv2.BORDER_CONSTANT)
-        ends = (image == 1) & (neighbours < 2.0)
-        if not ends.any():
-            return image.astype(bool)
-        image[ends] = 0
+    neighbours = cv2.filter2D(image, cv2.CV_32F, kernel, borderType=cv2.BORDER_CONSTANT)
+    ends = np.flatnonzero((image == 1) & (neighbours < 2.0))
+    removed = []
+    while ends.size:
+        deadline.check()
+        flat[ends] = 0
+        removed.append(ends)
+        touched = (ends[:, None] + offsets).reshape(-1)
+        touched = _distinct(touched[flat[touched] == 1])
+        counts = flat[touched[:, None] + offsets].sum(axis=1)
+        ends = touched[counts < 2]
+    branches = []
+    for rounds, peeled in enumerate(removed, start=1):
+        # A pixel peeled in round k next to a loop pixel is the root of a branch k long.
+        around = peeled[:, None] + offsets
+        for index in np.flatnonzero(flat[around].any(axis=1)):
+            roots = around[index][flat[around[index]] == 1]
+            branches.append((rounds, roots))
+    return image.astype(bool), branches
 
 
-def _trace_loop(skeleton: np.ndarray, first: tuple[int, int],
-                heading: tuple[float, float]) -> list[tuple[int, int]] | None:
+def _trace_loop(skeleton: np.ndarray, first: tuple[int, int], heading: tuple[float, float],
+                deadline: _Deadline) -> list[tuple[int, int]] | None:
     """
     Walk a one-pixel skeleton loop from ``first`` back to it; None if the walk gets stuck.
 
@@ -884,6 +1017,8 @@ def _trace_loop(skeleton: np.ndarray, first: tuple[int, int],
     heading_row, heading_col = heading
     lag = 3
     while True:
+        if len(path) % 4096 == 0:
+            deadline.check()
         row, col = path[-1]
         if len(path) > 2 * lag and max(abs(row - first[0]), abs(col - first[1])) <= 1:
             return path
@@ -915,23 +1050,62 @@ def _smooth_loop(points: np.ndarray, sigma: float = 1.5) -> np.ndarray:
                      for axis in range(2)], axis=1)
 
 
-def load_track_yaml(path) -> Track:
+def _confined(path: Path, folder: Path) -> bool:
+    """Tell whether ``path`` is relative, has no ``..`` and stays in ``folder``, links followed."""
+    return (not path.is_absolute() and '..' not in path.parts
+            and (folder / path).resolve().is_relative_to(folder.resolve()))
+
+
+def _start_pixel(mask: np.ndarray, row: float, col: float,
+                 reach: float) -> tuple[tuple[int, int] | None, float]:
+    """
+    Return the line pixel nearest (row, col) within ``reach`` px (None if none), its distance.
+
+    Only that window is looked at: the mask may have tens of millions of pixels.
+    """
+    height, width = mask.shape
+    top, left = max(0, math.floor(row - reach)), max(0, math.floor(col - reach))
+    bottom, right = min(height, math.ceil(row + reach) + 1), min(width, math.ceil(col + reach) + 1)
+    if top >= bottom or left >= right:
+        return None, math.inf
+    rows, cols = np.nonzero(mask[top:bottom, left:right])
+    if not rows.size:
+        return None, math.inf
+    distances = np.hypot(rows + top - row, cols + left - col)
+    nearest = int(np.argmin(distances))
+    return (int(rows[nearest]) + top, int(cols[nearest]) + left), float(distances[nearest])
+
+
+def load_track_yaml(path, *, confined: bool = False,
+                    timeout_s: float = LOAD_TIMEOUT_S) -> Track:
     """
     Load a track from a nav2 map_server YAML file plus our ``start`` (and ``line_width``).
 
-    Keys: ``image`` (relative to the YAML), ``resolution`` m/px, ``origin`` [x, y, yaw] of
-    the lower-left pixel, optional ``negate`` (0), ``occupied_thresh`` (0.65),
-    ``free_thresh`` (0.25), ``mode`` (trinary or scale), ``start: [x, y, yaw]`` on the line
-    and optional ``line_width`` (default: dark area / line length). As in map_server, a
-    pixel's occupancy is ``(255 - v) / 255`` (``v / 255`` with negate; colour channels
-    averaged) and the line is every pixel with occupancy above ``occupied_thresh``. The
-    line piece nearest the start is thinned to a skeleton (Zhang-Suen; the line should be
-    3 px wide or more), traced into a loop from the point nearest ``start`` in the
-    direction of its yaw, smoothed and resampled at 5 mm. Every problem raises
+    Keys: ``image`` (relative to the YAML's folder; absolute paths and ``..`` are allowed
+    unless ``confined``), ``resolution`` m/px, ``origin`` [x, y, yaw] of the lower-left
+    pixel, optional ``negate`` (0), ``occupied_thresh`` (0.65), ``free_thresh`` (0.25),
+    ``mode`` (trinary or scale), ``start: [x, y, yaw]`` on the line and optional
+    ``line_width`` (default: dark area / line length). As in map_server, a pixel's occupancy
+    is ``(255 - v) / 255`` (``v / 255`` with negate; colour channels averaged) and the line
+    is every pixel with occupancy above ``occupied_thresh``. The line piece nearest the start
+    must enclose exactly one area of floor; it is thinned to a skeleton (Zhang-Suen; the line
+    should be 3 px wide or more), dead ends no longer than a few times the line's half width
+    there (what thinning leaves at sharp corners) are dropped and longer ones refused, and
+    the loop is traced from the point nearest ``start`` in the direction of its yaw, smoothed
+    and resampled at 5 mm. ``confined``: the YAML path must be relative and inside the
+    working directory, and the image inside the YAML's folder (links followed), for a path
+    an untrusted peer names. Loading takes at most about ``timeout_s``. Every problem raises
     :class:`TrackError` naming the file, before the image is decoded where possible.
     """
+    if len(str(path)) > MAX_PATH_CHARS:
+        raise TrackError(f'track file path of {len(str(path))} characters: longer than a path '
+                         f'can be ({MAX_PATH_CHARS})')
     path = Path(path)
-    meta = _read_map_yaml(path)
+    if confined and not _confined(path, Path.cwd()):
+        raise TrackError(f'track file {path}: refused, a track set at run time must be a '
+                         "relative path inside the simulator's working directory")
+    deadline = _Deadline(path, timeout_s)
+    meta = _read_map_yaml(path, confined)
 
     def fail(problem: str):
         raise TrackError(f'track file {path}: {problem}')
@@ -942,6 +1116,7 @@ def load_track_yaml(path) -> Track:
         mask = grey > 255.0 * meta.occupied_thresh
     else:
         mask = grey < 255.0 * (1.0 - meta.occupied_thresh)
+    del grey
     if not mask.any():
         fail(f'no line in {meta.image.name}: no pixel is darker than occupied_thresh '
              f'{meta.occupied_thresh}')
@@ -953,38 +1128,53 @@ def load_track_yaml(path) -> Track:
     local_y = -sin_o * (start_x - origin_x) + cos_o * (start_y - origin_y)
     start_col = local_x / res - 0.5
     start_row = height - 0.5 - local_y / res
+    nearest, distance = _start_pixel(mask, start_row, start_col, START_TOLERANCE / res + 1.0)
+    if distance * res > START_TOLERANCE:
+        how_far = f'{distance * res:.3f} m' if nearest else f'more than {START_TOLERANCE} m'
+        fail(f'start ({start_x}, {start_y}) is {how_far} from the nearest line pixel '
+             f'(at most {START_TOLERANCE} m allowed)')
 
     _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
                                                            connectivity=8)
-    line_rows, line_cols = np.nonzero(mask)
-    distances = np.hypot(line_rows - start_row, line_cols - start_col)
-    nearest = int(np.argmin(distances))
-    if distances[nearest] * res > START_TOLERANCE:
-        fail(f'start ({start_x}, {start_y}) is {distances[nearest] * res:.3f} m from the '
-             f'nearest line pixel (at most {START_TOLERANCE} m allowed)')
-    label = labels[line_rows[nearest], line_cols[nearest]]
+    del mask
+    label = labels[nearest]
     left, top, box_width, box_height, area = stats[label]
     pad = 2
     piece = np.pad(labels[top:top + box_height, left:left + box_width] == label, pad)
-    skeleton = _prune_ends(_thin(piece))
+    del labels
+    # The floor areas the line encloses (4-connected: the dual of the line's 8-connectivity).
+    floor_parts, _ = cv2.connectedComponents((~piece).astype(np.uint8), connectivity=4)
+    enclosed = floor_parts - 2
+    if enclosed < 1:
+        fail('the line does not form a closed loop (it encloses no floor)')
+    if enclosed > 1:
+        fail(f'the line branches or crosses itself (it encloses {enclosed} separate areas of '
+             'floor); a track must be one closed line')
+    skeleton, branches = _prune_ends(_thin(piece, deadline), deadline)
     if not skeleton.any():
         fail('the line does not form a closed loop')
+    half_width = cv2.distanceTransform(piece.astype(np.uint8), cv2.DIST_L2, 3).reshape(-1)
+    for length, roots in branches:
+        # Thinning leaves a spur toward every sharp outer corner, as long as the line's half
+        # width there divided by sin(corner angle / 2): down to a corner of 23 degrees it is
+        # at most SPUR_RATIO half widths. Longer dead ends are branches of the line.
+        if length > SPUR_RATIO * float(half_width[roots].max()) + 1.0:
+            fail(f'the line branches or crosses itself (a dead end {length * res:.3f} m '
+                 'long); a track must be one closed line')
     skeleton_rows, skeleton_cols = np.nonzero(skeleton)
     piece_row, piece_col = start_row - top + pad, start_col - left + pad
     first = int(np.argmin(np.hypot(skeleton_rows - piece_row, skeleton_cols - piece_col)))
     yaw_in_image = start_yaw - origin_yaw
     loop = _trace_loop(skeleton, (int(skeleton_rows[first]), int(skeleton_cols[first])),
-                       (-math.sin(yaw_in_image), math.cos(yaw_in_image)))
+                       (-math.sin(yaw_in_image), math.cos(yaw_in_image)), deadline)
     if loop is None:
         fail('the line does not form a closed loop')
     off_loop = np.ones(skeleton.shape, dtype=np.uint8)
     off_loop[tuple(np.array(loop).T)] = 0
     distance = cv2.distanceTransform(off_loop, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    # Pruning dropped dead ends, so a branch shows as line pixels far from the loop.
-    reach = float(distance[piece].max())
-    if np.any(skeleton & (distance > 1.5)) or reach > area / len(loop) + 2.0:
-        fail(f'the line branches or crosses itself (line pixels up to {reach * res:.3f} m '
-             'from the traced loop); a track must be one closed line')
+    if np.any(skeleton & (distance > 1.5)):
+        fail('the line branches or crosses itself (the skeleton has pixels off the traced '
+             'loop); a track must be one closed line')
 
     rows, cols = np.array(loop, dtype=np.float64).T
     pixel_x = (cols - pad + left + 0.5) * res

@@ -1,11 +1,17 @@
 """Tests of fwmr_sim.track: geometry, generator, built-ins, track files, floor randomization."""
 
+import json
 import math
 from pathlib import Path
 import struct
+import subprocess
+import sys
+import time
+import tracemalloc
 import zlib
 
 from ament_index_python.packages import get_package_share_directory
+import cv2
 from fwmr_sim.track import (
     builtin_track, BUILTIN_TRACKS, generate_track, load_track_yaml, randomize_floor,
     resolve_track, save_track_yaml, Track, TrackError)
@@ -549,3 +555,205 @@ def test_randomize_floor():
     assert np.array_equal(colour[..., 1], first)
     with pytest.raises(ValueError):
         randomize_floor(raster, mask[1:], np.random.default_rng(0))
+
+
+# --- untrusted track files: bounded time and memory, drawn tracks, confined paths -------
+
+TRACKS = Path(__file__).parent / 'tracks'
+ALIAS_BOMB = ''.join(
+    f'{name}: &{name} [{", ".join([f"*{previous}"] * 9)}]\n'
+    for previous, name in zip('abcdefgh', 'bcdefghi'))
+ALIAS_BOMB = 'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n' + ALIAS_BOMB
+
+
+def load_in_child(path, **options):
+    """Load a track file in a fresh process; return (seconds, error, peak RSS MB, length m)."""
+    code = (
+        'import json, sys, time\n'
+        'from fwmr_sim.track import load_track_yaml, TrackError\n'
+        'began = time.monotonic()\n'
+        'try:\n'
+        f'    length = load_track_yaml({str(path)!r}, **{options!r}).length\n'
+        '    message = None\n'
+        'except TrackError as error:\n'
+        '    length, message = None, str(error)\n'
+        'seconds = time.monotonic() - began\n'
+        "peak = [line for line in open('/proc/self/status') if line.startswith('VmHWM')]\n"
+        'print(json.dumps([seconds, message, int(peak[0].split()[1]) / 1024, length]))\n')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    return tuple(json.loads(result.stdout))
+
+
+@pytest.mark.parametrize('key', ['resolution', 'image'])
+def test_yaml_alias_bomb_is_refused_at_once(valid_map, key):
+    path, document, _ = valid_map
+    lines = ''.join(f'{name}: {"*i" if name == key else json.dumps(value)}\n'
+                    for name, value in document.items())
+    rewrite(path, text=ALIAS_BOMB + lines)
+    assert len(path.read_bytes()) < 1000
+    tracemalloc.start()
+    began = time.monotonic()
+    with pytest.raises(TrackError, match='aliases .* are not allowed') as raised:
+        load_track_yaml(path)
+    seconds = time.monotonic() - began
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    # Before: 53-59 s and 3 GB in repr() of the expanded value.
+    assert seconds < 5.0 and peak < 10e6
+    assert '\n' not in str(raised.value) and len(str(raised.value)) < 300
+
+
+@pytest.mark.parametrize('change', [
+    {'resolution': list(range(20_000))},
+    {'image': 'x' * 500_000},
+    {'origin': [{'deep': list(range(10_000))}]},
+    {'resolution': 10 ** 4000},
+])
+def test_errors_quote_values_shortly(valid_map, change):
+    path, document, _ = valid_map
+    rewrite(path, dict(document, **change))
+    with pytest.raises(TrackError) as raised:
+        load_track_yaml(path)
+    assert str(path) in str(raised.value) and len(str(raised.value)) < 300
+
+
+@pytest.mark.parametrize('text, message', [
+    ('resolution: ' + '9' * 5000 + '\n', 'not valid YAML.*digits'),
+    ('image: ' + '[' * 600 + ']' * 600 + '\n', 'not valid YAML: nested too deeply'),
+])
+def test_yaml_beyond_python_limits_is_one_line(valid_map, text, message):
+    path, _, _ = valid_map
+    rewrite(path, text=text)
+    with pytest.raises(TrackError, match=message) as raised:
+        load_track_yaml(path)
+    assert len(str(raised.value)) < 400
+
+
+def test_overlong_names_are_refused():
+    with pytest.raises(TrackError, match='longer than a path can be'):
+        resolve_track('a/' + 'x' * 5000 + '.yaml')
+    with pytest.raises(TrackError, match='cannot be read .File name too long'):
+        resolve_track('x' * 300 + '.yaml')
+
+
+def write_disc_map(folder, size):
+    """Write a filled disc filling a ``size`` x ``size`` image, start on it; return the YAML."""
+    folder.mkdir()
+    grey = np.full((size, size), 255, dtype=np.uint8)
+    cv2.circle(grey, (size // 2, size // 2), size // 2 - 2, 0, -1)
+    cv2.imwrite(str(folder / 'disc.png'), grey, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    centre = size * 0.0005
+    rewrite(folder / 'disc.yaml', {'image': 'disc.png', 'resolution': 0.001,
+                                   'origin': [0.0, 0.0, 0.0], 'start': [centre, centre, 0.0]})
+    return folder / 'disc.yaml'
+
+
+@pytest.mark.parametrize('size', [1500, 6000])
+def test_filled_disc_is_refused_in_bounded_time_and_memory(tmp_path, size):
+    path = write_disc_map(tmp_path / 'disc', size)
+    assert size < 6000 or path.with_suffix('.png').stat().st_size < 100_000
+    seconds, message, peak_mb, _ = load_in_child(path)
+    # Before: 16-48 s (1500 px) and over 150 s (6000 px) in the per-layer thinning.
+    assert message and 'encloses no floor' in message
+    assert seconds < 20.0 and peak_mb < 600.0
+
+
+def write_ring_map(folder, size, inner):
+    """Write a thick ring (a loop ``size / 2 - inner`` px thick); return the YAML path."""
+    folder.mkdir()
+    grey = np.full((size, size), 255, dtype=np.uint8)
+    cv2.circle(grey, (size // 2, size // 2), size // 2 - 2, 0, -1)
+    cv2.circle(grey, (size // 2, size // 2), inner, 255, -1)
+    Image.fromarray(grey).save(folder / 'ring.png')
+    middle = (size // 2 + (size // 2 - 2 + inner) / 2) * 0.001
+    rewrite(folder / 'ring.yaml', {'image': 'ring.png', 'resolution': 0.001,
+                                   'origin': [0.0, 0.0, 0.0],
+                                   'start': [middle, size * 0.0005, math.pi / 2.0]})
+    return folder / 'ring.yaml'
+
+
+def test_thick_line_traces_in_bounded_time_and_a_load_has_a_deadline(tmp_path):
+    path = write_ring_map(tmp_path / 'ring', 1500, 300)
+    seconds, message, peak_mb, length = load_in_child(path)
+    # Before: 6 s of thinning, growing with area times thickness.
+    assert message is None and seconds < 10.0 and peak_mb < 400.0
+    assert length == pytest.approx(2.0 * math.pi * (0.75 + 0.3) / 2.0, rel=0.02)
+    with pytest.raises(TrackError, match='took over 0.01 s') as raised:
+        load_track_yaml(path, timeout_s=0.01)
+    assert str(path) in str(raised.value)
+
+
+def line_pixels(track, path):
+    """Tell for each centreline point whether it lies on a dark pixel of the map image."""
+    document = yaml.safe_load(path.read_text())
+    grey = np.asarray(Image.open(path.parent / document['image']))
+    resolution, origin = document['resolution'], document['origin']
+    cols = ((track.centreline[:, 0] - origin[0]) / resolution).astype(int)
+    rows = grey.shape[0] - 1 - ((track.centreline[:, 1] - origin[1]) / resolution).astype(int)
+    return grey[rows, cols] < 128
+
+
+@pytest.mark.parametrize('name', ['acute_corners', 'acute_corners_round'])
+def test_hand_drawn_loop_with_acute_corners_loads(name):
+    # A two-harmonic wave meeting a straight side at 45 and 30 degrees, drawn with sharp
+    # (mitred) and with round brush corners. Before: 'branches or crosses itself'.
+    path = TRACKS / f'{name}.yaml'
+    track = load_track_yaml(path)
+    assert 3.7 < track.length < 4.3
+    assert line_pixels(track, path).all()
+    assert abs(math.remainder(track.start[2] - math.pi, 2.0 * math.pi)) < 1e-9
+    # The start heads west along the bottom straight: the loop goes on that way.
+    assert track.pose_at(0.2)[0] < track.start[0] - 0.15
+
+
+@pytest.mark.parametrize('name, message', [
+    ('dead_end', r'branches or crosses itself \(a dead end 0.3\d\d m long\)'),
+    ('chord', 'branches or crosses itself .it encloses 2 separate areas'),
+    ('figure_eight', 'branches or crosses itself .it encloses 2 separate areas'),
+])
+def test_hand_drawn_branches_and_crossings_are_refused(name, message):
+    with pytest.raises(TrackError, match=message):
+        load_track_yaml(TRACKS / f'{name}.yaml')
+
+
+@pytest.fixture
+def workspace(tmp_path, monkeypatch, valid_map):
+    """Make a working directory holding tracks/map.yaml (+ png) and a secret beside it."""
+    path, document, _ = valid_map
+    root = tmp_path / 'work'
+    (root / 'tracks').mkdir(parents=True)
+    for name in ('map.yaml', 'map.png'):
+        (path.parent / name).rename(root / 'tracks' / name)
+    (tmp_path / 'secret.png').write_bytes((root / 'tracks' / 'map.png').read_bytes())
+    monkeypatch.chdir(root)
+    return root, document
+
+
+def test_confined_loads_refuse_paths_out_of_the_folder(workspace, tmp_path):
+    root, document = workspace
+    assert load_track_yaml('tracks/map.yaml', confined=True).length > 1.0
+    assert resolve_track('reversed:tracks/map.yaml', confined=True).name == 'reversed:map'
+    # The same refusal whether the file exists or not: a peer learns nothing from it.
+    refusals = set()
+    for spec in (str(root / 'tracks' / 'map.yaml'), str(root / 'tracks' / 'absent.yaml'),
+                 '../work/tracks/map.yaml', '../work/tracks/absent.yaml'):
+        with pytest.raises(TrackError, match='refused') as raised:
+            resolve_track(spec, confined=True)
+        refusals.add(str(raised.value).replace(spec, 'SPEC'))
+    (root / 'outside.yaml').symlink_to(tmp_path / 'elsewhere.yaml')
+    with pytest.raises(TrackError, match='refused') as raised:
+        resolve_track('outside.yaml', confined=True)
+    refusals.add(str(raised.value).replace('outside.yaml', 'SPEC'))
+    assert len(refusals) == 1
+    for image in ('../../secret.png', str(tmp_path / 'secret.png'), '/etc/passwd',
+                  '../../absent.png'):
+        rewrite(root / 'tracks' / 'map.yaml', dict(document, image=image))
+        with pytest.raises(TrackError, match="refused: .* inside its YAML's folder"):
+            load_track_yaml('tracks/map.yaml', confined=True)
+    # Unconfined (the command line, a node's start-up track), any path is the user's choice.
+    rewrite(root / 'tracks' / 'map.yaml', dict(document, image=str(tmp_path / 'secret.png')))
+    assert load_track_yaml(root / 'tracks' / 'map.yaml').length > 1.0
+    rewrite(root / 'tracks' / 'map.yaml', dict(document, image='../../secret.png'))
+    assert load_track_yaml('tracks/map.yaml').length > 1.0

@@ -1,0 +1,7 @@
+image: figure_eight.png
+resolution: 0.005
+origin: [0.0, 0.0, 0.0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.25
+start: [1.8671, 0.3878, 0.0]
