@@ -12,22 +12,34 @@ import os
 import signal
 import sys
 from types import ModuleType
-from typing import Dict, List, Optional, Sequence, Union
+from typing import Any, Dict, List, Optional, Sequence, Union
 
 from ros2cli_compat.api.node import end_command
 from ros2cli_compat.real_ros2 import defer_to_other_ros2
 
 # command -> (help, the verb module for a command without verbs, or {verb: verb module})
 COMMANDS: Dict[str, tuple] = {
-    'node': ('Various node related sub-commands', {'list': 'node_list'}),
+    'interface': ('Show information about ROS interfaces', {
+        'list': 'interface_list', 'package': 'interface_package', 'show': 'interface_show'}),
+    'node': ('Various node related sub-commands', {'info': 'node_info', 'list': 'node_list'}),
+    'param': ('Various param related sub-commands', {
+        'describe': 'param_describe', 'dump': 'param_dump', 'get': 'param_get',
+        'list': 'param_list', 'load': 'param_load', 'set': 'param_set'}),
     'pkg': ('Various package related sub-commands', {
         'executables': 'pkg_executables', 'list': 'pkg_list', 'prefix': 'pkg_prefix'}),
     'run': ('Run a package specific executable', 'run'),
     'service': ('Various service related sub-commands', {
         'call': 'service_call', 'list': 'service_list'}),
     'topic': ('Various topic related sub-commands', {
-        'echo': 'topic_echo', 'hz': 'topic_hz', 'info': 'topic_info', 'list': 'topic_list',
-        'pub': 'topic_pub'}),
+        'bw': 'topic_bw', 'delay': 'topic_delay', 'echo': 'topic_echo', 'find': 'topic_find',
+        'hz': 'topic_hz', 'info': 'topic_info', 'list': 'topic_list', 'pub': 'topic_pub',
+        'type': 'topic_type'}),
+}
+
+# Options of a command itself, before its verb (ros2topic's and ros2service's).
+COMMAND_OPTIONS: Dict[str, tuple] = {
+    'service': (('--include-hidden-services', 'Consider hidden services as well'),),
+    'topic': (('--include-hidden-topics', 'Consider hidden topics as well'),),
 }
 
 
@@ -36,7 +48,8 @@ def _verb_module(module_name: str) -> ModuleType:
 
 
 def _summary(module: ModuleType) -> str:
-    return module.__doc__.strip().splitlines()[0]
+    # ros2cli shows a verb's first docstring line without its final full stop.
+    return module.__doc__.strip().splitlines()[0].removesuffix('.')
 
 
 def _selected_command(argv: Sequence[str]) -> Optional[str]:
@@ -46,6 +59,17 @@ def _selected_command(argv: Sequence[str]) -> Optional[str]:
 def _add_verb(parser: argparse.ArgumentParser, module: ModuleType) -> None:
     module.add_arguments(parser)
     parser.set_defaults(_main=module.main)
+
+
+def _add_subcommands(parser: argparse.ArgumentParser, dest: str, prefix: str,
+                     summaries: Dict[str, str]) -> Any:
+    # As ros2cli: the choices are listed in the group's description, one aligned line each,
+    # and the choices themselves stay out of the help (no help= on their parsers).
+    width = max(len(name) for name in summaries)
+    listing = ''.join(f'{name.ljust(width)}  {summary}\n' for name, summary in summaries.items())
+    return parser.add_subparsers(
+        title='Commands', description=listing, dest=dest,
+        metavar=f'Call `{prefix} <command> -h` for more detailed usage.')
 
 
 def build_parser(argv: Sequence[str]) -> tuple:
@@ -62,14 +86,13 @@ def build_parser(argv: Sequence[str]) -> tuple:
         help='Do not force line buffering in stdout and instead use the python default '
              'buffering, which might be affected by PYTHONUNBUFFERED/-u and depends on '
              'whatever stdout is interactive or not')
-    commands = parser.add_subparsers(
-        title='Commands', dest='_command',
-        metavar='Call `ros2 <command> -h` for more detailed usage.')
+    commands = _add_subcommands(parser, '_command', 'ros2', {
+        command: help_text for command, (help_text, _) in COMMANDS.items()})
     selected = _selected_command(argv)
     command_parsers = {}
     for command, (help_text, verbs) in COMMANDS.items():
         command_parser = commands.add_parser(
-            command, help=help_text, description=help_text,
+            command, description=help_text,
             formatter_class=argparse.RawDescriptionHelpFormatter)
         command_parsers[command] = command_parser
         if command != selected:
@@ -77,13 +100,14 @@ def build_parser(argv: Sequence[str]) -> tuple:
         if isinstance(verbs, str):
             _add_verb(command_parser, _verb_module(verbs))
             continue
-        verb_parsers = command_parser.add_subparsers(
-            title='Commands', dest='_verb',
-            metavar=f'Call `ros2 {command} <command> -h` for more detailed usage.')
-        for verb, module_name in verbs.items():
-            module = _verb_module(module_name)
+        for option, option_help in COMMAND_OPTIONS.get(command, ()):
+            command_parser.add_argument(option, action='store_true', help=option_help)
+        modules = {verb: _verb_module(module_name) for verb, module_name in verbs.items()}
+        verb_parsers = _add_subcommands(command_parser, '_verb', f'ros2 {command}', {
+            verb: _summary(module) for verb, module in modules.items()})
+        for verb, module in modules.items():
             _add_verb(verb_parsers.add_parser(
-                verb, help=_summary(module), description=_summary(module),
+                verb, description=_summary(module),
                 formatter_class=argparse.RawDescriptionHelpFormatter), module)
     return parser, command_parsers
 

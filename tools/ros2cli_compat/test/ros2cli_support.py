@@ -20,7 +20,16 @@ from ros2cli_compat.real_ros2 import find_other_ros2
 
 TEST_DIR = Path(__file__).resolve().parent
 REFERENCE_DIR = TEST_DIR / 'reference'
+# This package's output where no capture of the real tool exists (see expected/README.md).
+EXPECTED_DIR = TEST_DIR / 'expected'
 COMMAND_TIMEOUT_S = 30.0
+# This workspace's nodes: node name -> (package, executable, module holding its PARAMETERS).
+PROJECT_NODES = {
+    'fwmr_sim': ('fwmr_sim', 'fwmr_sim', 'fwmr_sim.sim_node'),
+    'line_camera': ('line_camera', 'line_camera', 'line_camera.line_camera_node'),
+    'line_error_monitor': ('line_error_monitor', 'monitor', 'line_error_monitor.monitor_node'),
+    'vns_follower': ('line_camera', 'vns_follower', 'line_camera.vns_follower_node'),
+}
 
 # Parts of the output that differ from run to run: time stamps, counters, endpoint ids.
 VOLATILE_PATTERNS = (
@@ -41,14 +50,15 @@ class Reference:
     @property
     def arguments(self) -> List[str]:
         """Return the arguments after ``ros2``."""
-        words = shlex.split(self.command_line)
+        # A note on the capture may follow the command: `ros2 param list   (graph: ...)`.
+        words = shlex.split(re.sub(r'\s+\(.*\)$', '', self.command_line))
         assert words[0] == 'ros2'
         return words[1:]
 
 
-def load_reference(name: str) -> Reference:
+def load_reference(name: str, directory: Path = REFERENCE_DIR) -> Reference:
     """Read ``reference/<name>.txt``: ``$ <command>``, the output, ``[exit status: N]``."""
-    lines = (REFERENCE_DIR / f'{name}.txt').read_text().splitlines(keepends=True)
+    lines = (directory / f'{name}.txt').read_text().splitlines(keepends=True)
     assert lines[0].startswith('$ ')
     status = re.fullmatch(r'\[exit status: (\d+)\]\n?', lines[-1])
     assert status, lines[-1]
@@ -81,11 +91,13 @@ def ros2_env(**overrides: str) -> Dict[str, str]:
 
 
 def run_ros2(*arguments: str, env: Optional[Dict[str, str]] = None,
-             timeout: float = COMMAND_TIMEOUT_S) -> subprocess.CompletedProcess:
-    """Run ``ros2 <arguments>`` to the end and return its exit status and output."""
+             timeout: float = COMMAND_TIMEOUT_S, stdin_text: Optional[str] = None
+             ) -> subprocess.CompletedProcess:
+    """Run ``ros2 <arguments>`` to the end (``stdin_text`` piped in); return status and output."""
+    stdin = {'stdin': subprocess.DEVNULL} if stdin_text is None else {'input': stdin_text}
     return subprocess.run(
         ros2_command(*arguments), capture_output=True, text=True, timeout=timeout,
-        env=env or ros2_env(), stdin=subprocess.DEVNULL)
+        env=env or ros2_env(), **stdin)
 
 
 def start_ros2(*arguments: str, env: Optional[Dict[str, str]] = None) -> subprocess.Popen:

@@ -5,14 +5,16 @@ Packages come from throwaway ament prefixes in ``tmp_path`` (``AMENT_PREFIX_PATH
 them), so the results compare one to one with the reference captured in a demo workspace.
 """
 
+import importlib
 from importlib.metadata import entry_points
 import os
 from pathlib import Path
 import signal
 
+import pytest
 from ros2cli_compat.real_ros2 import find_other_ros2
-from ros2cli_support import (load_reference, make_package, read_line, ros2_env, run_ros2,
-                             start_ros2, stop, write_script)
+from ros2cli_support import (load_reference, make_package, PROJECT_NODES, read_line, ros2_env,
+                             run_ros2, start_ros2, stop, write_script)
 
 # An executable that shows what it was given: its arguments, one a line, then exits with $1.
 ECHO_ARGUMENTS = 'for argument in "$@"; do echo "$argument"; done; exit "$1"'
@@ -97,12 +99,10 @@ def test_run_of_an_unknown_package_fails_as_ros2cli(demo_prefix):
     assert result.returncode == reference.exit_status == 1
 
 
-def test_run_of_an_unknown_executable_fails_and_lists_the_executables(demo_prefix):
+def test_run_of_an_unknown_executable_fails_as_ros2cli(demo_prefix):
     reference = load_reference('run_unknown_exe')
     result = run_ros2(*reference.arguments, env=ament_env(demo_prefix))
-    first_line, hint = result.stderr.splitlines(keepends=True)
-    assert (result.stdout, first_line) == ('', reference.output)
-    assert hint == "Executables of package 'demo_pkg': talker\n"
+    assert (result.stdout, result.stderr) == ('', reference.output)
     assert result.returncode == reference.exit_status == 1
 
 
@@ -114,25 +114,58 @@ def test_commands_without_a_workspace_say_what_is_missing():
     assert 'AMENT_PREFIX_PATH' in result.stderr and 'Traceback' not in result.stderr
 
 
-def test_help_lists_the_commands_and_their_verbs():
+def test_help_lists_the_commands_and_their_verbs_as_ros2cli():
     top = run_ros2('--help')
     assert top.returncode == 0
-    for command in ('node', 'pkg', 'run', 'service', 'topic'):
-        assert f'    {command} ' in top.stdout
+    assert top.stdout.startswith(
+        'usage: ros2 [-h] [--use-python-default-buffering]\n'
+        '            Call `ros2 <command> -h` for more detailed usage. ...\n\n'
+        'ros2 is an extensible command-line tool for ROS 2.\n')
+    assert top.stdout.endswith(
+        'Commands:\n'
+        '  interface  Show information about ROS interfaces\n'
+        '  node       Various node related sub-commands\n'
+        '  param      Various param related sub-commands\n'
+        '  pkg        Various package related sub-commands\n'
+        '  run        Run a package specific executable\n'
+        '  service    Various service related sub-commands\n'
+        '  topic      Various topic related sub-commands\n\n'
+        '  Call `ros2 <command> -h` for more detailed usage.\n')
     topic = run_ros2('topic')
     assert topic.returncode == 0
-    for verb in ('echo', 'hz', 'info', 'list', 'pub'):
-        assert f'    {verb} ' in topic.stdout
+    assert topic.stdout.startswith('usage: ros2 topic [-h] [--include-hidden-topics]\n')
+    for verb, summary in (('bw', 'Display bandwidth used by topic'),
+                          ('type', "Print a topic's type")):
+        assert f'\n  {verb.ljust(5)}  {summary}\n' in topic.stdout
     echo = run_ros2('topic', 'echo', '--help')
     assert echo.returncode == 0 and '--qos-reliability' in echo.stdout
 
 
-def test_unknown_commands_and_options_are_argparse_errors():
-    for arguments in (['nosuchverb'], ['topic', 'nosuchverb'], ['topic', 'list', '--bogus'],
-                      ['topic', 'echo', '/x', '--truncate-length', '-3']):
-        result = run_ros2(*arguments)
-        assert result.returncode == 2, arguments
-        assert 'error:' in result.stderr and 'Traceback' not in result.stderr
+def test_an_unknown_command_offers_the_commands_as_ros2cli():
+    result = run_ros2('nosuchverb')
+    assert result.returncode == 2
+    assert result.stderr.endswith(
+        'ros2: error: argument Call `ros2 <command> -h` for more detailed usage.: invalid '
+        "choice: 'nosuchverb' (choose from 'interface', 'node', 'param', 'pkg', 'run', "
+        "'service', 'topic')\n")
+
+
+@pytest.mark.parametrize('arguments', [
+    ['topic', 'hz', '/x', '--no-daemon'], ['topic', 'pub', '/x', 'std_msgs/msg/Empty',
+                                           '--no-daemon'],
+    ['service', 'call', '/x', 'std_srvs/srv/Trigger', '--spin-time', '1']])
+def test_options_the_real_tool_rejects_are_rejected(arguments):
+    result = run_ros2(*arguments)
+    assert result.returncode == 2
+    assert 'unrecognized arguments' in result.stderr
+
+
+@pytest.mark.parametrize('package, executable, module', PROJECT_NODES.values())
+def test_every_node_help_lists_its_parameters(package, executable, module):
+    result = run_ros2('run', package, executable, '--help', env=ros2_env())
+    assert result.returncode == 0, result.stderr
+    for name in importlib.import_module(module).PARAMETERS:
+        assert f'\n  {name} = ' in result.stdout, name
 
 
 def test_a_real_ros2_on_path_gets_the_command(tmp_path):

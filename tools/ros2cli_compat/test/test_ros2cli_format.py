@@ -14,8 +14,11 @@ import numpy
 import pytest
 from ros2cli_compat.api.convert import message_to_csv, message_to_dict, message_to_yaml
 from ros2cli_compat.api.options import compile_filter
+from ros2cli_compat.api.parameters import parameters_as_dict, parameters_from_file
 from ros2cli_compat.api.set_message import FieldError, fill_message_from_yaml
 from ros2cli_compat.api.set_message import set_message_fields
+from ros2cli_compat.verb.topic_bw import BandwidthMeter
+from ros2cli_compat.verb.topic_delay import DelayMeter
 from ros2cli_compat.verb.topic_hz import RateMeter
 from ros2cli_support import load_reference
 from sensor_msgs.msg import Image
@@ -168,3 +171,61 @@ def test_filter_expressions_see_the_message_as_m():
         compile_filter('m.linear.x >')
     with pytest.raises(RuntimeError, match='failed: AttributeError'):
         compile_filter('m.speed > 0')(twist(0.2, 0.0))
+
+
+@pytest.mark.parametrize('size, shown', [
+    (50, '500 B/s from 3 messages\n\tMessage size mean: 50 B min: 50 B max: 50 B'),
+    (5_000, '50.00 KB/s from 3 messages\n\tMessage size mean: 5.00 KB min: 5.00 KB max: 5.00 KB'),
+    (518_444, '5.18 MB/s from 3 messages\n\tMessage size mean: 0.52 MB min: 0.52 MB '
+              'max: 0.52 MB')])
+def test_bandwidth_picks_one_unit_for_the_rate_and_the_sizes(size, shown):
+    meter = BandwidthMeter()
+    for arrival_s in (10.0, 10.1, 10.2):
+        meter.add(arrival_s, size)
+    assert meter.report(10.3) == shown
+
+
+def test_bandwidth_needs_two_messages_and_keeps_the_window():
+    meter = BandwidthMeter(window_size=2)
+    meter.add(1.0, 10)
+    assert meter.report(2.0) is None
+    for arrival_s, size in ((1.5, 20), (2.0, 30)):
+        meter.add(arrival_s, size)
+    assert meter.report(2.5).endswith('mean: 25 B min: 20 B max: 30 B')
+
+
+def test_delay_starts_counting_at_the_second_message_and_notes_stale_windows():
+    meter = DelayMeter()
+    meter.add(10_000_000_000, 9_000_000_000)
+    assert meter.report() is None
+    meter.add(10_100_000_000, 10_000_000_000)
+    meter.add(10_200_000_000, 10_000_000_000)
+    assert meter.report() == ('average delay: 0.150\n\tmin: 0.100s max: 0.200s '
+                              'std dev: 0.05000s window: 2')
+    assert meter.report() == 'no new messages'
+    assert meter.add(0, 0) == 'time has reset, resetting counters'
+
+
+def test_parameter_values_nest_by_their_dotted_names():
+    from rclpy.parameter import Parameter
+
+    values = [Parameter(name, value=value).get_parameter_value()
+              for name, value in (('a.b', 1), ('a.c', [1.5]), ('d', 'x'))]
+    assert parameters_as_dict(['a.b', 'a.c', 'd'], values) == {'a': {'b': 1, 'c': [1.5]}, 'd': 'x'}
+
+
+def test_a_parameter_file_gives_the_node_its_section_and_optionally_the_wildcard(tmp_path):
+    path = tmp_path / 'params.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    shared: 1\n    own: 0\n'
+                    'probe:\n  ros__parameters:\n    own: 2\n    group:\n      x: 0.5\n'
+                    '/other:\n  ros__parameters:\n    own: 3\n')
+
+    def read(use_wildcard):
+        return {parameter.name: parameter.value for parameter in
+                parameters_from_file(str(path), '/probe', use_wildcard)}
+    plain, wildcard = read(False), read(True)
+    assert sorted(plain) == ['group.x', 'own'] and plain['own'].integer_value == 2
+    assert sorted(wildcard) == ['group.x', 'own', 'shared']
+    assert wildcard['own'].integer_value == 2, "the node's own value wins over /**"
+    with pytest.raises(RuntimeError, match='does not contain parameters for /absent'):
+        parameters_from_file(str(path), '/absent', False)

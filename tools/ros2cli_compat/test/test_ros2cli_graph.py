@@ -11,8 +11,8 @@ import time
 
 import pytest
 from ros2cli_compat.api.node import TEARDOWN_TIMEOUT_S
-from ros2cli_support import (finish, load_reference, normalize, read_line, ros2_env, run_ros2,
-                             start_ros2, stop)
+from ros2cli_support import (EXPECTED_DIR, finish, load_reference, normalize, read_line,
+                             ros2_env, run_ros2, start_ros2, stop)
 
 # ros2cli ends a verb interrupted by Ctrl-C with exit status signal.SIGINT.
 INTERRUPTED = 2
@@ -172,14 +172,16 @@ def test_pub_once_reaches_a_subscriber_in_another_process(reference_graph):
     listener = start_ros2('topic', 'echo', '/greeting', 'std_msgs/msg/String', '--once')
     try:
         talker = run_ros2('topic', 'pub', '--once', '/greeting', 'std_msgs/msg/String',
-                          '{data: hi there}')
+                          '--stdin', stdin_text='{data: hi there}\n')
         received = listener.communicate(timeout=MESSAGE_TIMEOUT_S)
     finally:
         if listener.poll() is None:
             stop(listener)
     assert talker.returncode == 0, talker.stderr
-    assert talker.stdout.startswith('publisher: beginning loop\n')
-    assert talker.stdout.endswith("\npublishing #1: std_msgs.msg.String(data='hi there')\n\n")
+    # As ros2cli: the waiting (if any) is reported before the loop begins.
+    waiting, loop = talker.stdout.split('publisher: beginning loop\n')
+    assert waiting in ('', 'Waiting for at least 1 matching subscription(s)...\n')
+    assert loop == "publishing #1: std_msgs.msg.String(data='hi there')\n\n"
     assert (listener.returncode, received) == (0, ('data: hi there\n---\n', ''))
 
 
@@ -193,8 +195,55 @@ def test_pub_rejects_values_that_do_not_fit_the_message(reference_graph):
 def test_service_list_and_call_reach_a_trigger_service(reference_graph):
     listing = run_ros2('service', 'list', '-t')
     assert '/reset [std_srvs/srv/Trigger]\n' in listing.stdout
-    call = run_ros2('service', 'call', '/reset', 'std_srvs/srv/Trigger')
+    call = run_ros2('service', 'call', '/reset', 'std_srvs/srv/Trigger', '--stdin',
+                    stdin_text='{}')
     assert call.returncode == 0, call.stderr
     assert call.stdout.endswith(
         'requester: making request: std_srvs.srv.Trigger_Request()\n\n'
         "response:\nstd_srvs.srv.Trigger_Response(success=True, message='reset')\n\n")
+
+
+def test_pub_gives_up_waiting_for_subscriptions_after_max_wait_time(reference_graph):
+    started = time.monotonic()
+    result = run_ros2('topic', 'pub', '--once', '--max-wait-time-secs', '1.5', '/nobody',
+                      'std_msgs/msg/String')
+    assert result.returncode == 1
+    assert result.stdout.startswith('Waiting for at least 1 matching subscription(s)...\n')
+    assert 'publisher: beginning loop' not in result.stdout
+    assert result.stderr == 'Timed out waiting for 1 matching subscription(s)\n'
+    assert time.monotonic() - started < 10.0
+
+
+@pytest.fixture(scope='module')
+def meter_runs(reference_graph):
+    """Run ``topic bw`` and ``topic delay`` side by side for a few seconds, then Ctrl-C."""
+    names = ('topic_bw', 'topic_delay')
+    processes = {name: start_ros2(*load_reference(name, EXPECTED_DIR).arguments)
+                 for name in names}
+    lines = {name: _read_lines(process, len(load_reference(name, EXPECTED_DIR)
+                                            .output.splitlines()), MESSAGE_TIMEOUT_S)
+             for name, process in processes.items()}
+    return {name: (lines[name], stop(process)) for name, process in processes.items()}
+
+
+@pytest.mark.parametrize('name', ['topic_bw', 'topic_delay'])
+def test_bw_and_delay_report_once_a_second_in_ros2cli_format(meter_runs, name):
+    expected = load_reference(name, EXPECTED_DIR)
+    lines, result = meter_runs[name]
+    expected_lines = expected.output.splitlines(keepends=True)
+    assert len(lines) == len(expected_lines), result.stderr
+    for line, expected_line in zip(lines, expected_lines):
+        assert line_pattern(expected_line).fullmatch(line), (line, expected_line)
+    assert result.returncode == INTERRUPTED
+    assert result.stderr == ''
+
+
+def test_bw_measures_the_serialized_size_and_delay_the_header_stamps(meter_runs):
+    bw_lines, _ = meter_runs['topic_bw']
+    # 84 x 84 mono8 (7056 bytes) plus header and CDR framing.
+    assert bw_lines[2] == '\tMessage size mean: 7.10 KB min: 7.10 KB max: 7.10 KB\n'
+    rate_kb_s = float(bw_lines[1].split()[0])
+    assert 50.0 < rate_kb_s < 100.0, 'about 10 messages a second'
+    delay_lines, _ = meter_runs['topic_delay']
+    delay_s = float(delay_lines[0].split()[-1])
+    assert 0.0 <= delay_s < 0.5, 'stamped when published, received on the same machine'

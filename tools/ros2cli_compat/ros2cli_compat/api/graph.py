@@ -107,3 +107,60 @@ def get_msg_class(node: Any, topic_name: str, discovery_deadline: float,
         raise RuntimeError(f"Cannot echo topic '{topic_name}', as it contains more than one "
                            f"type: [{', '.join(types)}]")
     return get_message(types[0])
+
+
+def get_absolute_node_name(node_name: Optional[str]) -> Optional[str]:
+    """Return a node name with its leading slash (``fwmr_sim`` -> ``/fwmr_sim``)."""
+    if not node_name:
+        return None
+    return node_name if node_name.startswith('/') else '/' + node_name
+
+
+def wait_for_node(node: Any, full_name: str, include_hidden_nodes: bool, deadline: float
+                  ) -> Optional[NodeName]:
+    """
+    Return the graph's node of this full name, waiting for discovery to find it until ``deadline``.
+
+    :param deadline: a ``time.monotonic()`` value.
+    :returns: the node, or None when it is not in the graph (by then).
+    """
+    import rclpy
+
+    while True:
+        found = [entry for entry in get_node_names(node, include_hidden_nodes)
+                 if entry.full_name == full_name]
+        if found or time.monotonic() >= deadline or not rclpy.ok():
+            return found[0] if found else None
+        time.sleep(POLL_PERIOD_S)
+
+
+@dataclass(frozen=True)
+class NodeEndpoints:
+    """What one node offers and uses, each a sorted list of ``(name, [types])``."""
+
+    subscribers: list
+    publishers: list
+    service_servers: list
+    service_clients: list
+    action_servers: list
+    action_clients: list
+
+
+def get_node_endpoints(node: Any, remote: NodeName, include_hidden: bool = False
+                       ) -> NodeEndpoints:
+    """Return the topics, services and actions of the node ``remote`` (ros2node's info)."""
+    from rclpy.action.graph import (get_action_client_names_and_types_by_node,
+                                    get_action_server_names_and_types_by_node)
+
+    def visible(names_and_types: list) -> list:
+        return sorted((name, types) for name, types in names_and_types
+                      if include_hidden or not is_hidden_name(name))
+
+    where = (remote.name, remote.namespace)
+    return NodeEndpoints(
+        subscribers=visible(node.get_subscriber_names_and_types_by_node(*where)),
+        publishers=visible(node.get_publisher_names_and_types_by_node(*where)),
+        service_servers=visible(node.get_service_names_and_types_by_node(*where)),
+        service_clients=visible(node.get_client_names_and_types_by_node(*where)),
+        action_servers=visible(get_action_server_names_and_types_by_node(node, *where)),
+        action_clients=visible(get_action_client_names_and_types_by_node(node, *where)))

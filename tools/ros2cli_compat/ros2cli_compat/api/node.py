@@ -4,7 +4,7 @@ import argparse
 import os
 import sys
 import time
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 from ros2cli_compat.api.exit_timer import exit_after
 
@@ -18,6 +18,8 @@ DISCOVERY_TIMEOUT_S = 3.5
 # it has not changed for this long.
 GRAPH_SETTLE_S = 0.3
 POLL_PERIOD_S = 0.1
+# The streaming verbs (bw, delay) print their statistics once a second, as ros2cli.
+REPORT_PERIOD_S = 1.0
 # Deleting a participant can spin without end in Fast DDS 2.14: rmw_destroy_node waits in
 # DomainParticipant::set_listener for a discovery callback to finish, and the callback's thread
 # waits for the lock that the spinning loop keeps taking (seen once in a few hundred
@@ -28,14 +30,19 @@ TEARDOWN_TIMEOUT_S = 5.0
 _command_nodes: list = []
 
 
-def add_node_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the options ros2cli's node strategy takes; ``--no-daemon`` is accepted and ignored."""
+def add_direct_node_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ros2cli's direct node: ``--spin-time`` and ``-s/--use-sim-time``."""
     parser.add_argument(
         '--spin-time', type=float, default=DEFAULT_SPIN_TIME_S,
         help=f'Spin time in seconds to wait for discovery (default: {DEFAULT_SPIN_TIME_S})')
     parser.add_argument(
         '-s', '--use-sim-time', action='store_true',
         help='Enable ROS simulation time')
+
+
+def add_node_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ros2cli's node strategy; ``--no-daemon`` is accepted and ignored."""
+    add_direct_node_arguments(parser)
     parser.add_argument(
         '--no-daemon', action='store_true',
         help='Do not spawn nor use an already running daemon (there is none: always direct)')
@@ -93,6 +100,21 @@ class DirectNode:
                     or (sees_other_nodes(self.node) and now - changed >= GRAPH_SETTLE_S)):
                 break
             rclpy.spin_once(self.node, timeout_sec=POLL_PERIOD_S)
+
+
+def spin_with_reports(node: Any, report: Callable[[], Optional[str]],
+                      period_s: float = REPORT_PERIOD_S) -> None:
+    """Spin ``node`` until shutdown, printing what ``report()`` returns (if any) every period."""
+    import rclpy
+
+    next_report = time.monotonic() + period_s
+    while rclpy.ok():
+        rclpy.spin_once(node, timeout_sec=max(0.0, next_report - time.monotonic()))
+        if time.monotonic() >= next_report:
+            next_report += period_s
+            text = report()
+            if text is not None:
+                print(text, flush=True)
 
 
 def end_command(exit_status: int) -> None:

@@ -1,6 +1,7 @@
 """Parsers of option values shared by the verbs (argparse ``type=`` functions, ``--filter``)."""
 
 import argparse
+import sys
 from typing import Any, Callable, Optional
 
 
@@ -52,3 +53,15 @@ def compile_filter(expression: Optional[str]) -> Optional[Callable[[Any], bool]]
                 f"Filter expression '{expression}' failed: {type(error).__name__}: {error}"
             ) from None
     return matches
+
+
+def add_stdin_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--stdin``: the YAML values are read from standard input instead of the argument."""
+    parser.add_argument(
+        '--stdin', action='store_true',
+        help='Read values from standard input')
+
+
+def values_text(args: argparse.Namespace) -> str:
+    """Return the YAML values of ``pub``/``service call``: standard input with ``--stdin``."""
+    return sys.stdin.read() if args.stdin else args.values

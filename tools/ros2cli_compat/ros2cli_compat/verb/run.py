@@ -6,8 +6,7 @@ import shlex
 import sys
 from typing import List, Optional
 
-from ros2cli_compat.api.packages import get_executable_path, get_executable_paths
-from ros2cli_compat.api.packages import get_prefix_path
+from ros2cli_compat.api.packages import get_executable_path, get_prefix_path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,14 +20,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         'argv', nargs=argparse.REMAINDER,
         help='Pass arbitrary arguments to the executable (including --ros-args ...)')
-
-
-def _executables_hint(package_name: str) -> str:
-    names = [os.path.basename(path) for path in get_executable_paths(package_name)]
-    if not names:
-        library = os.path.join(get_prefix_path(package_name), 'lib', package_name)
-        return f"Package '{package_name}' has no executables (nothing executable in {library})"
-    return f"Executables of package '{package_name}': {', '.join(names)}"
 
 
 def exec_executable(path: str, argv: List[str], prefix: Optional[List[str]] = None) -> str:
@@ -52,7 +43,7 @@ def main(args: argparse.Namespace) -> str:
         return f"Package '{args.package_name}' not found"
     path = get_executable_path(args.package_name, args.executable_name)
     if path is None:
-        return 'No executable found\n' + _executables_hint(args.package_name)
+        return 'No executable found'
     try:
         prefix = shlex.split(args.prefix) if args.prefix else None
     except ValueError as error:

@@ -5,14 +5,13 @@ import time
 from typing import Optional
 
 from ros2cli_compat.api.interfaces import get_service
-from ros2cli_compat.api.node import add_node_arguments, DirectNode
-from ros2cli_compat.api.options import positive_float
+from ros2cli_compat.api.node import DirectNode
+from ros2cli_compat.api.options import add_stdin_argument, positive_float, values_text
 from ros2cli_compat.api.set_message import fill_message_from_yaml
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 service call``."""
-    add_node_arguments(parser)
     parser.add_argument(
         'service_name', help="Name of the ROS service to call to (e.g. '/add_two_ints')")
     parser.add_argument(
@@ -24,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         '-r', '--rate', metavar='N', type=positive_float,
         help='Repeat the call at a specific rate in Hz')
+    add_stdin_argument(parser)
 
 
 def main(args: argparse.Namespace) -> Optional[str]:
@@ -32,7 +32,7 @@ def main(args: argparse.Namespace) -> Optional[str]:
 
     service_class = get_service(args.service_type)
     request = service_class.Request()
-    fill_message_from_yaml(request, args.values)
+    fill_message_from_yaml(request, values_text(args))
     direct = DirectNode(args, wait_for_other_nodes=False)
     node = direct.node
     client = node.create_client(service_class, args.service_name)

@@ -7,7 +7,7 @@ import math
 from typing import Optional
 
 from ros2cli_compat.api.graph import expand_topic_name, get_msg_class
-from ros2cli_compat.api.node import add_node_arguments, DirectNode
+from ros2cli_compat.api.node import add_direct_node_arguments, DirectNode
 from ros2cli_compat.api.options import compile_filter, positive_int
 
 DEFAULT_WINDOW_SIZE = 10000
@@ -84,7 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'Print the average receiving rate to screen.\n\nnote:\n  This rate reflects the '
         'receiving rate on subscription, which might be affected by platform resources and '
         "QoS configuration, and may not exactly match the publisher's rate.")
-    add_node_arguments(parser)
+    add_direct_node_arguments(parser)
     parser.add_argument('topic_name', help="Name of the ROS topic to listen to (e.g. '/chatter')")
     parser.add_argument(
         '--window', '-w', dest='window_size', type=positive_int, default=DEFAULT_WINDOW_SIZE,
