@@ -22,6 +22,7 @@ import sys
 import time
 from typing import Optional
 
+from fwmr_sim.track import track_spec_file
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import image_to_mono, ImageConversionError
 from line_camera.node_runner import end_node, make_executor, prepare_process
@@ -294,7 +295,9 @@ def graph_children(config: DqnConfig, run_dir: Path, record: bool = False,
     children = [
         ChildSpec(SIM_NODE, 'fwmr_sim', 'fwmr_sim',
                   {'mode': 'lockstep', 'track': first_track, 'seed': config.seed,
-                   'reset_pose': 'random' if config.random_start else 'start'}),
+                   'reset_pose': 'random' if config.random_start else 'start',
+                   # The user's own track files, wherever they are, are set at run time.
+                   'allow_any_track_path': any(map(track_spec_file, config.train_tracks))}),
         ChildSpec('line_camera', 'line_camera', 'line_camera', {'use_sim_time': True}),
     ]
     if with_monitor:

@@ -9,6 +9,7 @@ fwmr_sim:
     reset_pose: start
     cmd_timeout: 0.5
     lockstep_republish_period: 0.5
+    allow_any_track_path: false
     # simulation (SimConfig)
     control_period: 0.1
     physics_rate: 50.0

@@ -18,17 +18,24 @@ ground truth, camera info and odometry only while someone subscribes. Service ``
 
 A NaN or infinite command is replaced by zero velocity with a (throttled) warning; finite
 commands are clipped to the speed limits. Run the other nodes with ``use_sim_time:=true``.
+
+A ``track`` set at run time (SetParameters, which any peer on the domain may call) loads in a
+thread of its own, bounded in time by the track loader, while the simulator goes on stepping
+and publishing; the answer says why a track was refused. Such a track's files must lie in the
+working directory unless the node was started with ``allow_any_track_path:=true``.
 """
 
+from collections import OrderedDict
 from dataclasses import fields
 import math
 import sys
+import threading
 import time
 from typing import Dict, Optional, Tuple
 
 from builtin_interfaces.msg import Time
 from fwmr_sim.simulation import FwmrSimulation, SimConfig
-from fwmr_sim.track import BUILTIN_TRACKS, resolve_track
+from fwmr_sim.track import BUILTIN_TRACKS, resolve_track, TrackError
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import ndarray_to_image
 from line_camera.node_runner import run_node
@@ -36,7 +43,9 @@ from line_camera.parameters import declare_parameters
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter_service import ParameterService
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
@@ -55,6 +64,10 @@ RUNTIME_PARAMETERS = ('track', 'seed', 'reset_pose', 'use_sim_time')
 # Reliable with room for bursts: every lockstep command and every step's messages count.
 STEP_QOS = QoSProfile(depth=10)
 WARNING_THROTTLE_S = 5.0
+# Simulations kept for switching tracks (a PyBullet world and a floor texture, about 55 MB
+# each): the default training set of 8 track specs fits; past that the least recently used
+# one is closed, so a peer naming ever new tracks cannot grow the process without bound.
+SIMULATION_CACHE_SIZE = 8
 
 
 def _sim_parameters() -> Dict[str, tuple]:
@@ -82,6 +95,10 @@ PARAMETERS = {
     'lockstep_republish_period': (
         0.5, 'lockstep: with no command for this long (s, wall clock) the last frame and its '
         'messages are published again with the same stamp', (0.05, 60.0)),
+    'allow_any_track_path': (
+        False, 'let a track set at run time name files anywhere (absolute paths, ..); off, its '
+        "YAML must lie in the working directory and its image in the YAML's folder, so that "
+        'a peer cannot probe which files exist', None),
     **_sim_parameters(),
 }
 
@@ -92,11 +109,37 @@ def stamp_of(seconds: float) -> Time:
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
+class _ServicesElsewhere:
+    """
+    A node as ParameterService sees it, whose services are created on another node.
+
+    rclpy answers SetParameters in the thread that spins the node holding the service, and a
+    new track takes up to seconds to load: with the parameter services on a hidden node that
+    a thread of its own spins, the simulator's executor goes on stepping and publishing, and
+    its main loop sees Ctrl-C, while the answer still waits for the load and its outcome.
+    """
+
+    def __init__(self, node: Node, host: Node):
+        self._node, self._host = node, host
+
+    def create_service(self, *args, **kwargs):
+        """Create the service on the host node."""
+        return self._host.create_service(*args, **kwargs)
+
+    def __getattr__(self, name: str):
+        return getattr(self._node, name)
+
+
 class FwmrSimNode(Node):
     """The simulated robot: /cmd_vel in; camera, odometry, ground truth and /clock out."""
 
     def __init__(self, **kwargs):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
+        # One simulation per track, kept (least recently used first): training switches
+        # tracks between episodes. The lock: run-time tracks load in the parameter thread.
+        self._simulations: Dict[str, FwmrSimulation] = OrderedDict()
+        self._simulations_lock = threading.Lock()
+        self.sim = self._next_simulation = None
         values = declare_parameters(self, PARAMETERS)
         for name, choices in (('mode', MODES), ('reset_pose', RESET_POSES)):
             if values[name] not in choices:
@@ -108,10 +151,8 @@ class FwmrSimNode(Node):
         self._republish_period = values['lockstep_republish_period']
         self._config = SimConfig(**{item.name: values[item.name] for item in fields(SimConfig)})
         config = self._config
-        # One simulation per track, kept: training switches tracks between episodes.
-        self._simulations: Dict[str, FwmrSimulation] = {}
-        self.sim = self._simulation(values['track'])
-        self._next_simulation = self.sim
+        self._confined = not values['allow_any_track_path']
+        self.sim = self._use_next(values['track'], confined=False)
         track = self.sim.track
         self._next_seed: Optional[int] = None
         # Stamps keep increasing across episodes (the sim time restarts at 0 on reset), so
@@ -141,26 +182,63 @@ class FwmrSimNode(Node):
         else:
             self.create_timer(config.control_period, self._on_realtime_timer, clock=steady)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._parameter_host = Node(f'_{self.get_name()}_parameters',
+                                    namespace=self.get_namespace(), context=self.context,
+                                    use_global_arguments=False, start_parameter_services=False)
+        self._parameter_view = _ServicesElsewhere(self, self._parameter_host)
+        ParameterService(self._parameter_view)
+        self._parameter_executor = SingleThreadedExecutor(context=self.context)
+        self._parameter_executor.add_node(self._parameter_host)
+        threading.Thread(target=self._spin_parameter_services, name='parameter services',
+                         daemon=True).start()
         self.start_episode()
         self.get_logger().info(
             f'{self.mode} on track {track.name!r} ({track.length:.2f} m), renderer '
             f'{config.renderer}, {config.image_width}x{config.image_height}, control period '
             f'{config.control_period} s')
 
-    def _simulation(self, track_spec: str) -> FwmrSimulation:
-        """Return the simulation of a track spec, building it the first time."""
-        if track_spec not in self._simulations:
-            self._simulations[track_spec] = FwmrSimulation(resolve_track(track_spec),
-                                                           self._config)
-        return self._simulations[track_spec]
+    def _spin_parameter_services(self) -> None:
+        try:
+            self._parameter_executor.spin()
+        except Exception:
+            # Shutting down while a request was being answered; anything else is a fault.
+            if self.context.ok():
+                raise
+
+    def _use_next(self, track_spec: str, confined: bool) -> FwmrSimulation:
+        """Make the simulation of a track spec the next episode's, building it the first time."""
+        with self._simulations_lock:
+            if track_spec in self._simulations:
+                return self._select(track_spec)
+        # Built outside the lock: the executor thread must not wait for a load to reset.
+        built = FwmrSimulation(resolve_track(track_spec, confined=confined), self._config)
+        with self._simulations_lock:
+            if track_spec not in self._simulations:
+                self._simulations[track_spec], built = built, None
+            simulation = self._select(track_spec)
+        if built is not None:
+            built.close()  # the other thread built one meanwhile
+        return simulation
+
+    def _select(self, track_spec: str) -> FwmrSimulation:
+        """Make a kept simulation the next one; close the least recently used beyond the cap."""
+        self._simulations.move_to_end(track_spec)
+        simulation = self._next_simulation = self._simulations[track_spec]
+        for spec, old in list(self._simulations.items()):
+            if len(self._simulations) <= SIMULATION_CACHE_SIZE:
+                break
+            if old is not self.sim and old is not simulation:
+                del self._simulations[spec]
+                old.close()
+        return simulation
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         """Accept ``track``, ``seed`` and ``reset_pose`` changes; they apply at the next reset."""
         for parameter in parameters:
             if parameter.name == 'track':
                 try:
-                    self._next_simulation = self._simulation(parameter.value)
-                except ValueError as error:
+                    self._use_next(parameter.value, self._confined)
+                except (TrackError, ValueError) as error:
                     return SetParametersResult(successful=False, reason=str(error))
             elif parameter.name == 'seed':
                 self._next_seed = int(parameter.value)
@@ -178,7 +256,8 @@ class FwmrSimNode(Node):
         """Reset the simulation per ``reset_pose``, publish the first frame; describe it."""
         if self.episode > 0:
             self._episode_time_offset += self.sim.sim_time + self._config.control_period
-        self.sim = self._next_simulation
+        with self._simulations_lock:
+            self.sim = self._next_simulation
         self.sim.reset(seed=self._next_seed, random_start=self.reset_pose == 'random')
         self._next_seed = None
         self.episode += 1
@@ -281,10 +360,15 @@ class FwmrSimNode(Node):
         return info
 
     def destroy_node(self) -> None:
-        """Close the simulation with the node."""
-        for sim in getattr(self, '_simulations', {}).values():
-            sim.close()
-        self._simulations = {}
+        """Close the simulations and the parameter services with the node."""
+        if hasattr(self, '_parameter_executor'):
+            # Not waited for: a track still loading there ends with the process.
+            self._parameter_executor.shutdown(timeout_sec=0.0)
+            self._parameter_host.destroy_node()
+        with self._simulations_lock:
+            for sim in self._simulations.values():
+                sim.close()
+            self._simulations.clear()
         super().destroy_node()
 
 

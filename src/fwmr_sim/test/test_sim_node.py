@@ -1,18 +1,23 @@
 """FwmrSimNode in-process over real DDS: lockstep, reset, bad commands, real time, parameters."""
 
 import math
+import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import time
 
 from ament_index_python.packages import get_package_share_directory
+from fwmr_sim import sim_node
 from fwmr_sim.sim_node import FwmrSimNode, PARAMETERS
+from fwmr_sim.track import builtin_track, resolve_track, save_track_yaml
 from geometry_msgs.msg import PointStamped, Twist, Vector3
 from line_camera.image_conversion import image_to_rgb
 from line_camera.parameters import load_parameter_file, parameter_defaults
 from nav_msgs.msg import Odometry
 import pytest
+from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -200,3 +205,138 @@ def test_bad_settings_exit_with_one_error_line():
         lines = stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith('fwmr_sim: error:'), stderr
         assert cases[argument] in lines[0]
+
+
+# --- run-time track changes: off the executor thread, bounded, confined -----------------
+
+def busy_for(seconds):
+    """Hold the CPU (and mostly the GIL) in Python for ``seconds``, as a slow trace does."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        sum(range(1000))
+
+
+def slow_resolve_track(seconds):
+    """Return resolve_track made ``seconds`` slower for the file oval.yaml."""
+    def resolve(spec, **options):
+        if spec.endswith('oval.yaml'):
+            busy_for(seconds)
+        return resolve_track(spec, **options)
+    return resolve
+
+
+def set_track(graph, client, spec):
+    """Ask the simulator over DDS to take ``spec``; return (result, frames meanwhile, delay s)."""
+    request = SetParameters.Request(parameters=[Parameter('track', value=spec).to_parameter_msg()])
+    frames = len(graph.images())
+    began = time.monotonic()
+    future = client.call_async(request)
+    graph.spin_until(future.done, 'the SetParameters answer', timeout=20.0)
+    return future.result().results[0], len(graph.images()) - frames, time.monotonic() - began
+
+
+@pytest.fixture
+def track_files(tmp_path, monkeypatch):
+    """Work in a folder with tracks/oval.yaml, tracks/bomb.yaml and an outside copy."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'tracks').mkdir()
+    save_track_yaml(builtin_track('oval'), tmp_path / 'tracks' / 'oval.yaml', resolution=0.01)
+    save_track_yaml(builtin_track('oval'), tmp_path / 'outside.yaml', resolution=0.01)
+    document = (tmp_path / 'tracks' / 'oval.yaml').read_text()
+    (tmp_path / 'tracks' / 'bomb.yaml').write_text(
+        'a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n'
+        + document.replace('resolution: 0.01', 'resolution: *b'))
+    return tmp_path
+
+
+def test_runtime_track_loads_off_the_executor_thread(lockstep, track_files, monkeypatch):
+    monkeypatch.setattr(sim_node, 'resolve_track', slow_resolve_track(1.5))
+    client = lockstep.peer.create_client(SetParameters, '/fwmr_sim/set_parameters')
+    lockstep.spin_until(client.service_is_ready, 'the parameter service')
+    result, frames, seconds = set_track(lockstep, client, 'tracks/oval.yaml')
+    assert result.successful and seconds > 1.4
+    # Republished every 0.2 s while the track loaded: before, none until the load ended.
+    assert frames >= 4
+    future = lockstep.reset_client.call_async(Trigger.Request())
+    lockstep.spin_until(future.done, 'the reset answer')
+    assert lockstep.sim.sim.track.name == 'oval'
+    # A bad file is refused with the reason; the alias bomb at once (before: minutes, 3 GB).
+    result, _, seconds = set_track(lockstep, client, 'tracks/bomb.yaml')
+    assert not result.successful and 'aliases' in result.reason and seconds < 5.0
+    # Files outside the working directory are refused alike whether they exist or not.
+    reasons = set()
+    for spec in (str(track_files / 'outside.yaml'), str(track_files / 'absent.yaml'),
+                 '../outside.yaml', '/etc/passwd'):
+        result, _, _ = set_track(lockstep, client, spec)
+        assert not result.successful and 'refused' in result.reason
+        reasons.add(result.reason.replace(spec, 'SPEC'))
+    assert len(reasons) == 1
+    assert lockstep.sim.get_parameter('track').value == 'tracks/oval.yaml'
+    assert stamp_s(lockstep.step(0.2, 0.0)) > 0.0
+
+
+def test_any_track_path_needs_the_start_up_option(track_files):
+    node = FwmrSimNode(parameter_overrides=[Parameter('allow_any_track_path', value=True)])
+    try:
+        outside = Parameter('track', value=str(track_files / 'outside.yaml'))
+        assert node.set_parameters([outside])[0].successful
+    finally:
+        node.destroy_node()
+
+
+def test_simulation_cache_is_bounded(monkeypatch):
+    monkeypatch.setattr(sim_node, 'SIMULATION_CACHE_SIZE', 2)
+    node = FwmrSimNode()
+    try:
+        started = node.sim
+        built = []
+        for seed in range(5):
+            assert node.set_parameters([Parameter('track', value=f'seed:{seed}')])[0].successful
+            built.append(node._next_simulation)
+        # The running simulation and the next one are never closed; the rest are, oldest first.
+        assert list(node._simulations) == ['default', 'seed:4']
+        assert node.sim is started and node._simulations['seed:4'] is built[-1]
+        assert all(simulation._client is None for simulation in built[:-1])
+        node.start_episode()
+        assert node.sim is built[-1]
+    finally:
+        node.destroy_node()
+
+
+def test_sigint_ends_the_simulator_while_a_track_loads(tmp_path):
+    save_track_yaml(builtin_track('oval'), tmp_path / 'oval.yaml', resolution=0.01)
+    # The node's main with a load that keeps the CPU 20 s: Ctrl-C must not wait for it.
+    code = ('import sys\nfrom fwmr_sim import sim_node\nimport test_sim_node\n'
+            'sim_node.resolve_track = test_sim_node.slow_resolve_track(20.0)\n'
+            'sys.exit(sim_node.main())\n')
+    process = subprocess.Popen(
+        [sys.executable, '-c', code], cwd=tmp_path, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True,
+        env={**os.environ, 'PYTHONPATH': f'{Path(__file__).parent}:{os.environ["PYTHONPATH"]}'})
+    node = rclpy.create_node('sigint_test_peer')
+    try:
+        client = node.create_client(SetParameters, '/fwmr_sim/set_parameters')
+        images = []
+        node.create_subscription(Image, '/camera/image_raw', images.append,
+                                 qos_profile_sensor_data)
+        assert client.wait_for_service(timeout_sec=20.0)
+        client.call_async(SetParameters.Request(
+            parameters=[Parameter('track', value='oval.yaml').to_parameter_msg()]))
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        count = len(images)
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert len(images) > count, 'no frames while the track loads'
+        interrupted = time.monotonic()
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=15)
+        # Before: the executor was inside the load and the signal waited for it.
+        assert time.monotonic() - interrupted < 3.0, output
+        assert process.returncode == 0, output
+    finally:
+        if process.poll() is None:
+            process.kill()
+        node.destroy_node()
