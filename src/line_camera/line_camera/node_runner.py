@@ -18,6 +18,7 @@ import sys
 from typing import Callable, Optional, Sequence
 
 import cv2
+from line_camera.dds_environment import confine_to_loopback
 from line_camera.parameters import ParameterTable
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -67,7 +68,9 @@ def prepare_process() -> None:
       each 480 x 360 warp or conversion across threads that another process is already
       using: in the lockstep graph on 2 cores the workers cost fwmr_sim and line_camera
       0.5 ms of CPU per step each, while the in-process task step takes 1.3 ms either way.
+    * Localhost-only discovery binds loopback only (:func:`confine_to_loopback`).
     """
+    confine_to_loopback()
     cv2.setNumThreads(1)
     name = ctypes.util.find_library('c')
     if name is None:

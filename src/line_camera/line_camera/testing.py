@@ -4,8 +4,8 @@ Test support shared by every package of the workspace.
 Loaded automatically by pytest (entry point ``pytest11``) wherever ``line_camera`` is installed:
 
 * each pytest process takes a ROS domain of its own (a free ``ROS_DOMAIN_ID``, held with a file
-  lock for the life of the process) and discovers only on localhost, so parallel test runs, a
-  user's live training and CI never cross-talk;
+  lock for the life of the process) and discovers only on localhost, bound to loopback, so
+  parallel test runs, a user's live training and CI never cross-talk;
 * :class:`NodeProcess` starts an installed executable (looked up in the ament index the way
   ``ros2 run`` does) as a separate process, with its output captured to a file;
 * :func:`clean_stale_shm` removes the Fast DDS shared-memory files that a killed process left in
@@ -23,6 +23,7 @@ import tempfile
 import time
 from typing import Callable, Optional, Sequence
 
+from line_camera.dds_environment import confine_to_loopback
 from line_camera.parameters import parameter_text
 import pytest
 
@@ -62,6 +63,7 @@ def isolate_ros_graph() -> int:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
     os.environ.pop('ROS_STATIC_PEERS', None)
+    confine_to_loopback()
     return domain_id
 
 
