@@ -19,6 +19,7 @@ from ros2cli_compat.real_ros2 import defer_to_other_ros2
 
 # command -> (help, the verb module for a command without verbs, or {verb: verb module})
 COMMANDS: Dict[str, tuple] = {
+    'doctor': ('Check ROS setup and other potential issues', 'doctor'),
     'interface': ('Show information about ROS interfaces', {
         'list': 'interface_list', 'package': 'interface_package', 'show': 'interface_show'}),
     'node': ('Various node related sub-commands', {'info': 'node_info', 'list': 'node_list'}),
@@ -34,6 +35,7 @@ COMMANDS: Dict[str, tuple] = {
         'bw': 'topic_bw', 'delay': 'topic_delay', 'echo': 'topic_echo', 'find': 'topic_find',
         'hz': 'topic_hz', 'info': 'topic_info', 'list': 'topic_list', 'pub': 'topic_pub',
         'type': 'topic_type'}),
+    'wtf': ('Use `wtf` as alias to `doctor`', 'doctor'),
 }
 
 # Options of a command itself, before its verb (ros2topic's and ros2service's).

@@ -123,13 +123,15 @@ def test_help_lists_the_commands_and_their_verbs_as_ros2cli():
         'ros2 is an extensible command-line tool for ROS 2.\n')
     assert top.stdout.endswith(
         'Commands:\n'
+        '  doctor     Check ROS setup and other potential issues\n'
         '  interface  Show information about ROS interfaces\n'
         '  node       Various node related sub-commands\n'
         '  param      Various param related sub-commands\n'
         '  pkg        Various package related sub-commands\n'
         '  run        Run a package specific executable\n'
         '  service    Various service related sub-commands\n'
-        '  topic      Various topic related sub-commands\n\n'
+        '  topic      Various topic related sub-commands\n'
+        '  wtf        Use `wtf` as alias to `doctor`\n\n'
         '  Call `ros2 <command> -h` for more detailed usage.\n')
     topic = run_ros2('topic')
     assert topic.returncode == 0
@@ -146,8 +148,8 @@ def test_an_unknown_command_offers_the_commands_as_ros2cli():
     assert result.returncode == 2
     assert result.stderr.endswith(
         'ros2: error: argument Call `ros2 <command> -h` for more detailed usage.: invalid '
-        "choice: 'nosuchverb' (choose from 'interface', 'node', 'param', 'pkg', 'run', "
-        "'service', 'topic')\n")
+        "choice: 'nosuchverb' (choose from 'doctor', 'interface', 'node', 'param', 'pkg', "
+        "'run', 'service', 'topic', 'wtf')\n")
 
 
 @pytest.mark.parametrize('arguments', [

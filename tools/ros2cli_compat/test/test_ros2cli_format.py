@@ -13,6 +13,7 @@ from nav_msgs.msg import Odometry
 import numpy
 import pytest
 from ros2cli_compat.api.convert import message_to_csv, message_to_dict, message_to_yaml
+from ros2cli_compat.api.doctor import Report
 from ros2cli_compat.api.options import compile_filter
 from ros2cli_compat.api.parameters import parameters_as_dict, parameters_from_file
 from ros2cli_compat.api.set_message import FieldError, fill_message_from_yaml
@@ -229,3 +230,11 @@ def test_a_parameter_file_gives_the_node_its_section_and_optionally_the_wildcard
     assert wildcard['own'].integer_value == 2, "the node's own value wins over /**"
     with pytest.raises(RuntimeError, match='does not contain parameters for /absent'):
         parameters_from_file(str(path), '/absent', False)
+
+
+def test_doctor_sections_pad_item_names_as_ros2doctor():
+    short = Report('TOPIC LIST', [('topic', 'none')])
+    assert str(short) == '\n   TOPIC LIST\ntopic   : none'
+    long = Report('RMW MIDDLEWARE', [('middleware name', 'rmw_fastrtps_cpp'), ('x', 1)])
+    assert str(long) == ('\n   RMW MIDDLEWARE\nmiddleware name    : rmw_fastrtps_cpp\n'
+                         'x                  : 1')

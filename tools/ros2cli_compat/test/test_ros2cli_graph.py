@@ -178,9 +178,9 @@ def test_pub_once_reaches_a_subscriber_in_another_process(reference_graph):
         if listener.poll() is None:
             stop(listener)
     assert talker.returncode == 0, talker.stderr
-    # As ros2cli: the waiting (if any) is reported before the loop begins.
+    # As ros2cli: the waiting (if any, repeated each second) is reported before the loop.
     waiting, loop = talker.stdout.split('publisher: beginning loop\n')
-    assert waiting in ('', 'Waiting for at least 1 matching subscription(s)...\n')
+    assert set(waiting.splitlines()) <= {'Waiting for at least 1 matching subscription(s)...'}
     assert loop == "publishing #1: std_msgs.msg.String(data='hi there')\n\n"
     assert (listener.returncode, received) == (0, ('data: hi there\n---\n', ''))
 
@@ -247,3 +247,16 @@ def test_bw_measures_the_serialized_size_and_delay_the_header_stamps(meter_runs)
     delay_lines, _ = meter_runs['topic_delay']
     delay_s = float(delay_lines[0].split()[-1])
     assert 0.0 <= delay_s < 0.5, 'stamped when published, received on the same machine'
+
+
+def test_doctor_report_lists_the_sections_and_the_graph_topics(reference_graph):
+    result = run_ros2('doctor', '--report')
+    assert result.returncode == 0, result.stderr
+    titles = [line.strip() for line in result.stdout.splitlines() if line.startswith('   ')]
+    assert titles == ['NETWORK CONFIGURATION', 'PLATFORM INFORMATION', 'RMW MIDDLEWARE',
+                      'ROS ENVIRONMENT', 'TOPIC LIST']
+    assert '\nflags        : UP,LOOPBACK,RUNNING\n' in result.stdout
+    assert '\nmiddleware name    : rmw_fastrtps_cpp\n' in result.stdout
+    assert f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}" in result.stdout
+    assert ('\ntopic               : /chatter\npublisher count     : 1\n'
+            'subscriber count    : 0\n') in result.stdout
