@@ -240,6 +240,12 @@ class FwmrSimNode(Node):
                     self._use_next(parameter.value, self._confined)
                 except (TrackError, ValueError) as error:
                     return SetParametersResult(successful=False, reason=str(error))
+                except Exception as error:
+                    # Any peer names the track: what it breaks refuses that change only,
+                    # instead of ending the thread that serves every parameter request.
+                    reason = f'track {parameter.value!r} failed to load: {error!r}'[:500]
+                    self.get_logger().error(reason)
+                    return SetParametersResult(successful=False, reason=reason)
             elif parameter.name == 'seed':
                 self._next_seed = int(parameter.value)
             elif parameter.name == 'reset_pose':

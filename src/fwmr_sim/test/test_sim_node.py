@@ -284,6 +284,19 @@ def test_any_track_path_needs_the_start_up_option(track_files):
         node.destroy_node()
 
 
+def test_a_track_that_breaks_the_loader_is_refused(monkeypatch):
+    def broken(spec, **options):
+        raise MemoryError('out of memory')
+    node = FwmrSimNode()
+    try:
+        monkeypatch.setattr(sim_node, 'resolve_track', broken)
+        result = node.set_parameters([Parameter('track', value='seed:3')])[0]
+        assert not result.successful and 'MemoryError' in result.reason
+        assert node.get_parameter('track').value == 'default'
+    finally:
+        node.destroy_node()
+
+
 def test_simulation_cache_is_bounded(monkeypatch):
     monkeypatch.setattr(sim_node, 'SIMULATION_CACHE_SIZE', 2)
     node = FwmrSimNode()
