@@ -25,7 +25,8 @@ STOP_TIMEOUT_S = 10.0
 # announcements (3 s): on 2 busy cores a new participant often hears of the others only then
 # (see the README's "Inspect a running graph").
 WHOLE_GRAPH = ('--spin-time', '3.5')
-CAPTURED = {'node_info': (), 'param_get': (), 'param_list': WHOLE_GRAPH}
+# node info too: a participant's endpoints can arrive in several batches.
+CAPTURED = {'node_info': WHOLE_GRAPH, 'param_get': (), 'param_list': WHOLE_GRAPH}
 EXPECTED = {'param_describe': (), 'param_list_types': (), 'param_dump': (), 'param_set': (),
             'param_set_refused': (), 'param_get_unknown_node': (), 'node_info_unknown': (),
             'topic_type': (), 'topic_find': WHOLE_GRAPH}
