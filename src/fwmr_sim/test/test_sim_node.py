@@ -325,7 +325,9 @@ def test_sigint_ends_the_simulator_while_a_track_loads(tmp_path):
     process = subprocess.Popen(
         [sys.executable, '-c', code], cwd=tmp_path, stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True,
-        env={**os.environ, 'PYTHONPATH': f'{Path(__file__).parent}:{os.environ["PYTHONPATH"]}'})
+        env={**os.environ,
+             'PYTHONPATH': os.pathsep.join([str(Path(__file__).parent),
+                                            os.environ.get('PYTHONPATH', '')])})
     node = rclpy.create_node('sigint_test_peer')
     try:
         client = node.create_client(SetParameters, '/fwmr_sim/set_parameters')
