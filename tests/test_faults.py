@@ -5,22 +5,32 @@ Faults and bad input against real node processes over real DDS: nothing crashes,
   frames, logs each kind of error once per interval, and its memory stays bounded;
 * NaN, infinite and huge /cmd_vel, then silence, in real-time mode: the robot only stops or
   moves within its limits;
-* bad track files: a clear one-line error and exit code 1 before the simulator starts;
+* bad track files: a clear one-line error and exit code 1 before the simulator starts, and a
+  bad first training track is reported with its reason and leaves no checkpoint;
 * a checkpoint that cannot be written: a clear error, and the previous checkpoint stays
-  loadable.
+  loadable; a run directory that cannot be made: one line, exit code 1;
+* the learner process killed, SIGHUP or SIGTERM to train's process group: the run ends with
+  one line naming the cause and a checkpoint of the step it reached, which resumes;
+* state images of a wrong size or encoding: skipped, logged once per kind, the episode cut
+  off, training goes on;
+* a disk that fills under the monitor: one line, its CSV ends at a complete row, it runs on.
 """
 
+import csv
 import math
+import os
 from pathlib import Path
 import resource
 import signal
 import time
 
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from dqn_agent.checkpoint import load_checkpoint
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import ndarray_to_image
 from line_camera.synthetic import line_frame, vertical_line
-from line_camera.testing import NodeProcess, spin_until, wait_for
+from line_camera.testing import clean_stale_shm, NodeProcess, spin_until, wait_for
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -28,7 +38,7 @@ import rclpy
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 
-from test_train_graph import start_train
+from test_train_graph import episode_rows, QUICK, start_train
 
 MAX_LINEAR = 0.3
 MAX_ANGULAR = 1.0
@@ -222,3 +232,204 @@ def test_unwritable_checkpoint_keeps_the_previous_one(tmp_path):
     assert (run_dir / 'last.pt').read_bytes() == before
     assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] == 200
     assert not list(run_dir.glob('*.tmp*'))
+
+
+def _learner_pid(train_pid: int) -> int:
+    """Return the pid of train's learner process (multiprocessing's spawned child)."""
+    for task in Path(f'/proc/{train_pid}/task').iterdir():
+        for child in (task / 'children').read_text().split():
+            if b'spawn_main' in Path(f'/proc/{child}/cmdline').read_bytes():
+                return int(child)
+    raise AssertionError(f'train ({train_pid}) has no learner process')
+
+
+def _train_until_learning(run_dir: Path) -> NodeProcess:
+    """Start train with no periodic checkpoint (only the exit save); wait for updates."""
+    train = start_train(run_dir, 100_000, checkpoint_interval=100_000)
+
+    def learning() -> bool:
+        rows = episode_rows(run_dir)
+        return bool(rows) and int(rows[-1]['total_steps']) > QUICK['learning_starts'] + 8
+
+    try:
+        wait_for(lambda: learning() or not train.is_running(), 120, what='learning episodes')
+        assert train.is_running(), train.output()
+    except BaseException:
+        train.stop()
+        raise
+    return train
+
+
+def _exit_output(train: NodeProcess, expected_code: int) -> str:
+    """Wait for train to end; check its exit code and that it printed no traceback."""
+    code = train.wait(timeout=60)
+    output = train.output()
+    assert code == expected_code, output
+    assert 'Traceback' not in output, output
+    return output
+
+
+def _exit_line(output: str) -> str:
+    """Return train's last word: the line that says why it stopped and what it saved."""
+    lines = [line for line in output.splitlines()
+             if 'checkpoint saved' in line or 'no checkpoint written' in line]
+    assert len(lines) == 1, output
+    return lines[0]
+
+
+def _assert_saved_within_an_episode(run_dir: Path, fault_step: int) -> dict:
+    """Check that last.pt loads and holds the step the run reached; return its agent state."""
+    saved = load_checkpoint(run_dir / 'last.pt')['agent']
+    last_episode_end = int(episode_rows(run_dir)[-1]['total_steps'])
+    assert fault_step <= last_episode_end <= saved['steps']
+    assert saved['steps'] - last_episode_end <= QUICK['max_episode_steps']
+    return saved
+
+
+@pytest.fixture
+def _no_stale_shm():
+    yield
+    clean_stale_shm()
+
+
+@pytest.mark.usefixtures('_no_stale_shm')
+def test_a_killed_learner_ends_the_run_with_a_checkpoint_that_resumes(tmp_path):
+    run_dir = tmp_path / 'run'
+    with _train_until_learning(run_dir) as train:
+        fault_step = int(episode_rows(run_dir)[-1]['total_steps'])
+        os.kill(_learner_pid(train.pid), signal.SIGKILL)  # as the kernel's OOM killer does
+        output = _exit_output(train, 1)
+    line = _exit_line(output)
+    assert line.startswith('the learner process ended unexpectedly (killed by SIGKILL); its '
+                           'optimizer state and target network are lost'), line
+    saved = _assert_saved_within_an_episode(run_dir, fault_step)
+    assert 'killed by SIGKILL' in saved['learner_lost']
+
+    with start_train(run_dir, saved['steps'] + 100, '--resume', str(run_dir)) as resumed:
+        code = resumed.wait(timeout=240)
+    assert code == 0, resumed.output()
+    assert f'resumed at step {saved["steps"]}' in resumed.output()
+    again = load_checkpoint(run_dir / 'last.pt')['agent']
+    assert again['steps'] == saved['steps'] + 100 and 'learner_lost' not in again
+
+
+@pytest.mark.usefixtures('_no_stale_shm')
+@pytest.mark.parametrize('signum, expected_code, reason', [
+    (signal.SIGHUP, 129, 'stopped by SIGHUP (the terminal or session closed)'),
+    (signal.SIGTERM, 0, 'stopped by SIGTERM'),
+])
+def test_sighup_or_sigterm_to_the_process_group_saves_first(
+        tmp_path, signum, expected_code, reason):
+    run_dir = tmp_path / 'run'
+    with _train_until_learning(run_dir) as train:
+        fault_step = int(episode_rows(run_dir)[-1]['total_steps'])
+        # The whole group, learner included, as a closed terminal, systemd or kill -- -PGID.
+        os.killpg(train.pid, signum)
+        output = _exit_output(train, expected_code)
+    assert _exit_line(output).startswith(f'{reason}; checkpoint saved'), output
+    saved = _assert_saved_within_an_episode(run_dir, fault_step)
+    assert 'learner_lost' not in saved and saved['optimizer']['state']  # the learner lived
+
+
+@pytest.mark.usefixtures('_no_stale_shm')
+def test_state_images_of_a_wrong_kind_are_skipped_and_cut_the_episode_off(ros_node, tmp_path):
+    run_dir = tmp_path / 'run'
+    states = ros_node.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
+    errors = ros_node.create_publisher(PointStamped, '/line_error', 10)
+    bad = {'wrong_size': ndarray_to_image(np.zeros((10, 10), np.uint8), 'mono8'),
+           'wrong_encoding': ndarray_to_image(np.zeros((84, 84), np.uint16), 'mono16')}
+    with _train_until_learning(run_dir) as train:
+        wait_for(lambda: states.get_subscription_count() > 0
+                 and errors.get_subscription_count() > 1, 30, what='train subscribed')
+        episodes_before = len(episode_rows(run_dir))
+
+        def cut_off() -> bool:
+            return any(row['terminated'] == row['truncated'] == '0'
+                       for row in episode_rows(run_dir)[episodes_before:])
+
+        stamp = Time(sec=1_000_000)  # frames of their own, far ahead of the simulator's
+        for _ in range(10):  # until one lands in an episode (not between two); best effort
+            for image in bad.values():  # the second of a kind is counted, not logged
+                stamp.sec += 1
+                image.header.stamp = stamp
+                error = PointStamped()  # the /line_error that completes the frame
+                error.header.stamp = stamp
+                error.point.z = 1.0
+                errors.publish(error)
+                states.publish(image)
+                time.sleep(0.3)
+            if cut_off():
+                break
+        assert cut_off(), train.output()
+        episodes_after = len(episode_rows(run_dir))
+        wait_for(lambda: len(episode_rows(run_dir)) >= episodes_after + 3
+                 or not train.is_running(), 120, what='training on after the bad states')
+        assert train.is_running(), train.output()
+        train.interrupt()
+        output = _exit_output(train, 0)
+    for kind in bad:
+        assert output.count(f'skipping bad frame ({kind})') == 1, output
+    last_episode_end = int(episode_rows(run_dir)[-1]['total_steps'])
+    assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] >= last_episode_end
+
+
+def test_a_bad_first_track_is_reported_with_its_reason_and_leaves_no_checkpoint(tmp_path):
+    track = _bad_track(tmp_path, 'no_dark_pixels')
+    run_dir = tmp_path / 'run'
+    with start_train(run_dir, 1000, train_tracks=[track]) as train:
+        code = train.wait(timeout=120)
+    output = train.output()
+    assert code == 1, output
+    line = _exit_line(output)
+    assert "child process 'fwmr_sim' ended unexpectedly (exit code 1: fwmr_sim: error:" in line
+    assert 'track.yaml' in line and 'its log:' in line, line
+    assert line.endswith('nothing trained, no checkpoint written'), line
+    # No step-0 last.pt: the same command, once the track is fixed, is not refused.
+    assert not (run_dir / 'last.pt').exists()
+
+
+@pytest.mark.parametrize('where', ['under_a_file', '/proc'])
+def test_an_unusable_run_directory_is_one_line_and_exit_code_1(tmp_path, where):
+    (tmp_path / 'file').write_text('')
+    run_dir = tmp_path / 'file' / 'run' if where == 'under_a_file' else Path('/proc/no_run')
+    train = NodeProcess('dqn_agent', 'train', ['--run-dir', str(run_dir), '--no-progress'],
+                        log_dir=tmp_path / 'logs')
+    code = train.wait(timeout=120)
+    output = train.output().strip()
+    assert code == 1, output
+    assert 'Traceback' not in output, output
+    assert output.splitlines()[-1].startswith(f'error: cannot use {run_dir} as the run '
+                                              'directory: '), output
+
+
+def test_a_full_disk_stops_the_monitor_csv_at_a_whole_row_and_the_monitor_runs_on(
+        ros_node, tmp_path):
+    path = tmp_path / 'monitor.csv'
+    limit = 16 * 1024
+    errors = ros_node.create_publisher(PointStamped, '/line_error', 100)
+    diagnostics = []
+    ros_node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+    parameters = {'csv_path': str(path), 'publish_period': 0.2}
+    # A file-size limit makes the write past it fail (EFBIG), as a full disk would.
+    with NodeProcess('line_error_monitor', 'monitor', parameters=parameters, log_dir=tmp_path,
+                     preexec=_limit_file_size(limit)) as monitor:
+        wait_for(lambda: errors.get_subscription_count() > 0, 30, what='monitor subscribed')
+        message = PointStamped()
+        message.point.x, message.point.y, message.point.z = 12.5, 252.5, 1.0
+        for step in range(1, 3000):
+            message.header.stamp = Time(sec=step // 10, nanosec=step % 10 * 100_000_000)
+            errors.publish(message)
+            if step % 50 == 0:
+                rclpy.spin_once(ros_node, timeout_sec=0.01)
+        spin_until(ros_node, lambda: 'cannot write CSV' in monitor.output(), 30,
+                   what='the monitor noticing the full disk')
+        diagnostics.clear()
+        spin_until(ros_node, lambda: len(diagnostics) >= 2, 10, what='diagnostics after it')
+        assert monitor.is_running()
+        log = monitor.output()
+    assert 'Traceback' not in log, log
+    assert log.count('cannot write CSV') == 1, log
+    data = path.read_bytes()
+    assert 0 < len(data) <= limit and data.endswith(b'\r\n')
+    rows = list(csv.reader(data.decode().splitlines()))
+    assert len(rows) > 100 and all(len(row) == len(rows[0]) for row in rows)

@@ -15,14 +15,17 @@ competes with acting for the GIL; a thread needs no shared memory. Runs in these
 bit-for-bit repeatable (when a copy lands depends on timing); ``'sync'`` is.
 """
 
+import contextlib
 import copy
 from dataclasses import dataclass
 import math
+from multiprocessing.util import Finalize
 import shutil
 import signal
 import sys
 import threading
 import traceback
+from typing import Iterator
 import warnings
 
 from line_camera.actions import action_set, mirror_action_index
@@ -39,7 +42,13 @@ MAX_UPDATE_BACKLOG = 2
 SHARED_MEMORY_DIR = '/dev/shm'
 # How often a wait on the learner process checks that it is still alive.
 LEARNER_POLL_S = 1.0
-LEARNER_STOP_TIMEOUT_S = 10.0
+# Its state is saved by the time the learner stops, so one still starting up (seconds of
+# imports before it reads its pipe) is killed rather than waited for.
+LEARNER_STOP_TIMEOUT_S = 2.0
+# The signals the trainer handles (it saves, then stops the learner): the learner ignores them,
+# so a Ctrl-C, a closed terminal or a SIGTERM to the whole process group cannot take the
+# learner's state away before the save.
+SUPERVISED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 # The acting thread must get the GIL back quickly from the learner thread: the default 5 ms
 # switch interval would add up to 5 ms to a lockstep round trip of about 6 ms.
 LEARNER_SWITCH_INTERVAL_S = 0.0005
@@ -62,6 +71,10 @@ def linear_epsilon(config: DqnConfig, step: int) -> float:
     """Return the exploration probability after ``step`` environment steps."""
     fraction = min(1.0, step / config.epsilon_decay_steps)
     return config.epsilon_start + fraction * (config.epsilon_end - config.epsilon_start)
+
+
+class LearnerError(RuntimeError):
+    """The learner thread or process failed or ended; the acting side keeps what it has."""
 
 
 @dataclass
@@ -167,6 +180,8 @@ def _copy_weights(source: QNetwork, destination_parameters, lock) -> None:
 class _SyncSchedule:
     """Run each due update at once, on the acting network itself."""
 
+    lost = None
+
     def __init__(self, learner: _Learner) -> None:
         self.learner = learner
 
@@ -195,6 +210,9 @@ class _SyncSchedule:
 
 class _ThreadSchedule:
     """Run due updates in a background thread and publish the weights to the acting net."""
+
+    # A failed thread leaves the learner's state in this process: nothing is lost.
+    lost = None
 
     def __init__(self, learner: _Learner, acting_net: QNetwork, acting_lock: threading.Lock,
                  torch_threads: int) -> None:
@@ -235,7 +253,7 @@ class _ThreadSchedule:
             self.condition.wait_for(
                 lambda: self.error is not None or self.requested - self.finished <= backlog)
             if self.error is not None:
-                raise RuntimeError(f'the learner thread failed: {self.error}') from self.error
+                raise LearnerError(f'the learner thread failed: {self.error}') from self.error
 
     def request(self) -> None:
         with self.condition:
@@ -257,7 +275,9 @@ class _ThreadSchedule:
         _copy_weights(self.learner.net, self.acting_net.parameters(), self.acting_lock)
 
     def learner_state(self) -> dict:
-        self.drain()
+        # A failed learner thread leaves its networks and optimizer here: save them as they are.
+        if self.error is None:
+            self.drain()
         return self.learner.state_dict()
 
     def load_learner_state(self, state: dict) -> None:
@@ -279,11 +299,14 @@ def _learner_process_main(config: DqnConfig, n_actions: int, acting_parameters: 
     """
     Run the learner process: answer 'update', 'state', 'load' and 'stop' requests in order.
 
-    Ctrl-C reaches the whole process group; the acting process decides when to stop (it
-    saves a checkpoint first), so this one ignores SIGINT and ends on 'stop' or when the
+    Ctrl-C, a closed terminal's SIGHUP and a SIGTERM to the group reach the whole process
+    group; the acting process decides when to stop (it saves a checkpoint first), so this one
+    ignores them (they stay blocked from its start until here) and ends on 'stop' or when the
     acting process is gone (its end of the pipe closes).
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in SUPERVISED_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, SUPERVISED_SIGNALS)
     if cpus:
         cpu_placement.pin_process(cpus)
     torch.set_num_threads(config.torch_threads)
@@ -324,8 +347,72 @@ def _learner_process_main(config: DqnConfig, n_actions: int, acting_parameters: 
             pass
 
 
+@contextlib.contextmanager
+def _supervised_signals_blocked() -> Iterator[None]:
+    """
+    Block SUPERVISED_SIGNALS in this thread while it starts processes, which inherit the mask.
+
+    The learner keeps them blocked until it ignores them, so a Ctrl-C during its start-up
+    (seconds of imports) cannot kill it; multiprocessing's resource tracker unblocks only
+    SIGINT and SIGTERM (it ignores both), so a SIGHUP to the group cannot kill it either.
+    """
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, SUPERVISED_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+class _SharedLock:
+    """
+    A lock shared with the learner process that the learner's death cannot leave held.
+
+    A learner killed while it holds the lock never releases it: the acting side then goes on
+    without the lock (nobody else takes it any more) instead of waiting forever. For the one
+    thread that acts.
+    """
+
+    def __init__(self, lock, process) -> None:
+        self._lock = lock
+        self._process = process
+        self._held = False
+
+    def __enter__(self) -> None:
+        while not self._lock.acquire(timeout=LEARNER_POLL_S):
+            if not self._process.is_alive():
+                return
+        self._held = True
+
+    def __exit__(self, *exc_info: object) -> None:
+        if self._held:
+            self._held = False
+            self._lock.release()
+
+
+def _stop_learner_process(process, connection) -> None:
+    """Ask the learner process to stop; kill it when it does not (it ignores SIGTERM)."""
+    if process.is_alive():
+        try:
+            connection.send(('stop', None))
+        except OSError:
+            pass
+        process.join(LEARNER_STOP_TIMEOUT_S)
+    if process.is_alive():
+        process.kill()
+        process.join()
+    connection.close()
+
+
 class _ProcessSchedule:
-    """Run due updates in a learner process that shares the replay ring and acting weights."""
+    """
+    Run due updates in a learner process that shares the replay ring and acting weights.
+
+    Once the learner process is gone (killed, out of memory, failed) every request raises
+    LearnerError, but ``learner_state`` still answers, from what the acting side holds: the
+    acting network's weights, the count of finished updates and, for the target network, the
+    optimizer and the mirror RNG, the last state the learner sent (or fresh ones); ``lost``
+    then says so.
+    """
 
     def __init__(self, config: DqnConfig, acting_net: QNetwork, replay: ReplayBuffer,
                  context, replay_lock, acting_lock, mirror_map: np.ndarray | None,
@@ -339,14 +426,26 @@ class _ProcessSchedule:
                   [parameter.detach() for parameter in acting_net.parameters()],
                   replay_arrays, replay_lock, acting_lock, mirror_map, str(device), cpus,
                   child_connection))
-        self.process.start()
+        with _supervised_signals_blocked():
+            self.process.start()
         child_connection.close()
+        # Also at interpreter exit, before multiprocessing's own exit handler, which would
+        # send the learner SIGTERM (ignored) and wait for it forever.
+        self._stop = Finalize(self, _stop_learner_process, (self.process, self._connection),
+                              exitpriority=10)
+        self.replay_lock = _SharedLock(replay_lock, self.process)
+        self.acting_lock = _SharedLock(acting_lock, self.process)
+        self._orphan = (config, acting_net, replay, mirror_map, device)
         self.requested = 0
         self.finished = 0
         self.stats = AgentStats()
+        self.lost: str | None = None
+        self._last_state: dict | None = None
 
     def _receive(self, block: bool) -> tuple | None:
         """Return the learner's next message (None: none yet and ``block`` is False)."""
+        if self.lost is not None:
+            raise LearnerError(self.lost)
         while not self._connection.poll(LEARNER_POLL_S if block else 0.0):
             if not block:
                 return None
@@ -357,18 +456,49 @@ class _ProcessSchedule:
         except (EOFError, OSError):
             raise self._ended() from None
         if kind == 'error':
-            raise RuntimeError(f'the learner process failed:\n{payload}')
+            cause = payload.strip().splitlines()[-1]
+            raise self._lose(f'the learner process failed ({cause})', f'\n{payload}')
         if kind == 'done':
             self.finished += 1
             self.stats = AgentStats(*payload)
         return kind, payload
 
-    def _ended(self) -> RuntimeError:
+    def _ended(self) -> LearnerError:
+        # Imported here: the learner process, which imports this module, needs no ROS modules.
+        from .supervisor import describe_exit
+
         self.process.join(LEARNER_POLL_S)
-        return RuntimeError(f'the learner process ended unexpectedly (exit code '
-                            f'{self.process.exitcode})')
+        code = self.process.exitcode
+        return self._lose('the learner process ended unexpectedly ('
+                          + ('still running' if code is None else describe_exit(code)) + ')')
+
+    def _lose(self, cause: str, details: str = '') -> LearnerError:
+        """Note that the learner is gone, why, and what of its state is kept."""
+        if self._last_state is None:
+            kept = ('its optimizer state and target network are lost (a resumed run starts '
+                    'a fresh optimizer, with the acting network as target)')
+        else:
+            kept = ('its optimizer state and target network are saved as of update '
+                    f'{self._last_state["updates"]} (the last checkpoint)')
+        self.lost = f'{cause}; {kept}'
+        return LearnerError(self.lost + details)
+
+    def _orphaned_state(self) -> dict:
+        """Return the learner's state as far as the acting side has it."""
+        config, acting_net, replay, mirror_map, device = self._orphan
+        with self.acting_lock:
+            net = copy.deepcopy(acting_net)
+        state = _Learner(config, net, replay, self.replay_lock, mirror_map,
+                         device).state_dict()
+        if self._last_state is not None:
+            for part in ('target', 'optimizer', 'mirror'):
+                state[part] = self._last_state[part]
+        state['updates'] = self.stats.updates
+        return state
 
     def _send(self, command: str, payload: object) -> None:
+        if self.lost is not None:
+            raise LearnerError(self.lost)
         try:
             self._connection.send((command, payload))
         except OSError:
@@ -402,23 +532,20 @@ class _ProcessSchedule:
         self._wait(0)
 
     def learner_state(self) -> dict:
-        return self._call('state', None, 'state')
+        if self.lost is None:
+            try:
+                self._last_state = self._call('state', None, 'state')
+                return self._last_state
+            except LearnerError:
+                pass  # gone: what is kept of its state is below, and ``lost`` says what is not
+        return self._orphaned_state()
 
     def load_learner_state(self, state: dict) -> None:
         self._call('load', state, 'loaded')
         self.stats = AgentStats(updates=int(state['updates']))
 
     def close(self) -> None:
-        if self.process.is_alive():
-            try:
-                self._connection.send(('stop', None))
-            except OSError:
-                pass
-            self.process.join(LEARNER_STOP_TIMEOUT_S)
-        if self.process.is_alive():
-            self.process.terminate()
-            self.process.join()
-        self._connection.close()
+        self._stop()
 
 
 def _shared_memory_free() -> int:
@@ -479,14 +606,16 @@ class DqnAgent:
         self._initial_cpus: set[int] | None = None
         if self.learner_mode == 'process':
             context = torch.multiprocessing.get_context('spawn')
-            replay_lock, acting_lock = context.Lock(), context.Lock()
+            with _supervised_signals_blocked():  # the first lock starts the resource tracker
+                replay_lock, acting_lock = context.Lock(), context.Lock()
             available = cpu_placement.process_cpus()
             placement = self._placement(available)
             try:
                 self._schedule = _ProcessSchedule(config, self.online, self.replay, context,
                                                   replay_lock, acting_lock, mirror,
                                                   self.device, placement and placement[1])
-                self._replay_lock, self._acting_lock = replay_lock, acting_lock
+                self._replay_lock = self._schedule.replay_lock
+                self._acting_lock = self._schedule.acting_lock
                 if placement is not None and cpu_placement.pin_process(placement[0]):
                     self._initial_cpus = available
             except (OSError, RuntimeError) as error:  # e.g. a file size limit (ulimit -f)
@@ -523,6 +652,11 @@ class DqnAgent:
     def stats(self) -> AgentStats:
         """Return the latest loss, mean Q and number of updates."""
         return self._schedule.stats
+
+    @property
+    def learner_lost(self) -> str | None:
+        """Return None, or how the learner process ended and what of its state is lost."""
+        return self._schedule.lost
 
     def act(self, state: np.ndarray, greedy: bool = False) -> int:
         """Return an action for a uint8 stack ``(frame_stack, 84, 84)``, epsilon-greedy or not."""
@@ -591,6 +725,8 @@ class DqnAgent:
                 'torch': torch.get_rng_state(),
             },
         }
+        if self._schedule.lost is not None:
+            state['learner_lost'] = self._schedule.lost
         if include_replay:
             with self._replay_lock:
                 state['replay'] = self.replay.state_dict()

@@ -21,6 +21,8 @@ from typing import Callable, IO, Optional, Sequence
 from line_camera.parameters import parameter_text
 
 PR_SET_PDEATHSIG = 1
+# A child's last line quoted in a message is cut here: one line, however long it printed.
+MAX_REASON_CHARS = 300
 
 
 class ChildError(RuntimeError):
@@ -117,6 +119,11 @@ class ChildProcess:
     def exit_code(self) -> Optional[int]:
         """Return the exit code, or None while running."""
         return self.process.poll()
+
+    def last_line(self) -> str:
+        """Return the last line the child printed (once it has ended: its error message)."""
+        self._reader.join(timeout=2.0)  # the output it printed last may still be in the pipe
+        return tail(self.log_path, lines=1).strip()[:MAX_REASON_CHARS]
 
     def stop(self, timeout: float) -> Optional[int]:
         """Send SIGINT, then SIGKILL after ``timeout`` s; return the exit code."""

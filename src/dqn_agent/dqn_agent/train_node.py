@@ -9,7 +9,9 @@ out on ``/cmd_vel``, which steps the simulator one control period. ``--attach`` 
 a graph that is already running instead.
 
 Nothing is lost: checkpoints are written atomically every ``checkpoint_interval`` steps, on
-Ctrl-C (SIGINT/SIGTERM) and when a child process dies; ``--resume`` continues a run.
+Ctrl-C (SIGINT/SIGTERM), on SIGHUP (exit code 129), when a child process or the learner process
+dies, and when a callback raises (exit code 1, one line naming the cause); ``--resume``
+continues a run.
 """
 
 import argparse
@@ -20,11 +22,13 @@ from pathlib import Path
 import signal
 import sys
 import time
+import traceback
 from typing import Optional
 
 from fwmr_sim.track import track_spec_file
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import image_to_mono, ImageConversionError
+from line_camera.line_camera_node import ThrottledErrorLog
 from line_camera.node_runner import end_node, make_executor, prepare_process
 from line_camera.parameters import declare_parameters
 from line_camera.perception import LineMeasurement
@@ -37,6 +41,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
+from .agent import LearnerError, SUPERVISED_SIGNALS
 from .checkpoint import CheckpointError
 from .config import ConfigError, describe, DqnConfig, parameter_names, preset, PRESETS
 from .supervisor import ChildError, ChildSpec, describe_exit, GraphSupervisor
@@ -58,6 +63,9 @@ NODE_PARAMETERS = {
 STARTUP_TIMEOUT_S = 60.0
 # Frames of different stamps kept while their other half is on its way.
 MAX_PENDING_FRAMES = 8
+# Seconds between two log lines about one kind of bad state image (as line_camera's default).
+BAD_STATE_LOG_INTERVAL_S = 5.0
+ERROR_LOG = 'dqn_agent_error.log'
 
 
 class _Frame:
@@ -109,6 +117,7 @@ class DqnTrainNode(Node):
         self.started = False
         self.stop_reason: Optional[str] = None
         self.exit_code = 0
+        self._bad_states = ThrottledErrorLog(self.get_logger().warning, BAD_STATE_LOG_INTERVAL_S)
         self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
@@ -137,11 +146,33 @@ class DqnTrainNode(Node):
         if frame is None:
             return
         try:
-            frame.state = image_to_mono(msg)
+            frame.state = self._state_of(msg)
         except ImageConversionError as error:
-            self.get_logger().warn(f'skipping DQN state: {error}', throttle_duration_sec=5.0)
+            self._bad_states.report(error.kind, str(error))
+            self._skip_frame(msg.header.stamp)
             return
         self._maybe_decide(msg.header.stamp, frame)
+
+    def _state_of(self, msg: Image):
+        """Return the DQN state of ``msg``; raise ImageConversionError for one of a wrong kind."""
+        if msg.encoding != 'mono8':
+            raise ImageConversionError('wrong_encoding', f'a DQN state is mono8, not '
+                                       f'{msg.encoding[:20]!r}')
+        state = image_to_mono(msg)
+        size = self.session.agent.online.size
+        if state.shape != (size, size):
+            raise ImageConversionError('wrong_size', f'a DQN state of {msg.width}x{msg.height} '
+                                       f'px (expected {size}x{size})')
+        return state
+
+    def _skip_frame(self, stamp) -> None:
+        """Forget a frame without a usable state, and cut off the episode it would continue."""
+        self._frames.pop(stamp.sec * 1_000_000_000 + stamp.nanosec, None)
+        # Between episodes the stall timer resets again: a camera sending only bad states
+        # costs one reset per stall_timeout, not a loop of them.
+        if self.started and self.session.in_episode and not self.session.done:
+            self.session.abort_episode('bad state image')
+            self.begin_episode()
 
     def _on_error(self, msg: PointStamped) -> None:
         frame = self._frame(msg.header.stamp)
@@ -330,13 +361,10 @@ class ProgressBar:
         if self._live:
             width = 28
             filled = int(share * width)
-            self._stream.write('\r[' + '#' * filled + '.' * (width - filled) + '] ' + line +
-                               '\033[K')
-            self._stream.flush()
+            self._write('\r[' + '#' * filled + '.' * (width - filled) + '] ' + line + '\033[K')
         elif time.monotonic() - self._last_log >= 10.0:
             self._last_log = time.monotonic()
-            self._stream.write(line + '\n')
-            self._stream.flush()
+            self._write(line + '\n')
         if health.warning:
             self.message(f'WARNING: {health.warning}', throttle_s=60.0)
 
@@ -346,8 +374,59 @@ class ProgressBar:
         if throttle_s and now - getattr(self, '_last_message', -math.inf) < throttle_s:
             return
         self._last_message = now
-        self._stream.write(('\r\033[K' if self._live else '') + text + '\n')
-        self._stream.flush()
+        self._write(('\r\033[K' if self._live else '') + text + '\n')
+
+    def _write(self, text: str) -> None:
+        # A closed terminal (SIGHUP) must not stop the save that follows.
+        try:
+            self._stream.write(text)
+            self._stream.flush()
+        except OSError:
+            pass
+
+
+def _wait_and_train(node: DqnTrainNode, executor, bar: ProgressBar, stop_signal: list) -> None:
+    """Wait for the graph, then train until done or stopped (a callback's error propagates)."""
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    while not node.graph_ready and node.stop_reason is None and not stop_signal:
+        if time.monotonic() > deadline:
+            node.stop(f'no frame from the graph within {STARTUP_TIMEOUT_S:.0f} s (are '
+                      'fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
+        executor.spin_once(timeout_sec=0.1)
+    if node.stop_reason is None and not stop_signal:
+        node.create_timer(node.settings['progress_period'], lambda: bar.show(node.session))
+        node.begin_episode()
+    while rclpy.ok() and node.stop_reason is None and not stop_signal:
+        executor.spin_once(timeout_sec=0.1)
+
+
+def _failure(error: Exception, log_dir: Path) -> str:
+    """Return one line naming an unexpected error; its traceback goes to ``log_dir``."""
+    path = log_dir / ERROR_LOG
+    try:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        path.write_text(''.join(traceback.format_exception(error)))
+        where = f' (traceback in {path})'
+    except OSError:
+        where = ''
+    first_line = (str(error).splitlines() or [''])[0]
+    if isinstance(error, LearnerError):
+        return first_line + where
+    return f'stopped by an error: {type(error).__name__}: {first_line}{where}'
+
+
+def _signal_stop(signum: int) -> tuple:
+    """Return the stop reason and exit code of a stop signal."""
+    if signum == signal.SIGHUP:
+        return 'stopped by SIGHUP (the terminal or session closed)', 128 + signum
+    return f'stopped by {signal.Signals(signum).name}', 0
+
+
+def _child_failure(child, code: int) -> str:
+    """Return one line on a child that ended: how, why (its last line), where its log is."""
+    why = child.last_line() if code > 0 else ''
+    return (f"child process '{child.spec.name}' ended unexpectedly ({describe_exit(code)}"
+            f"{': ' + why if why else ''}); its log: {child.log_path}")
 
 
 def main(args=None) -> int:
@@ -360,12 +439,15 @@ def main(args=None) -> int:
     def on_signal(signum, _frame):
         stop_signal.append(signum)
         if len(stop_signal) > 1:
-            sys.stderr.write('\nstill saving the checkpoint, please wait...\n')
+            try:
+                sys.stderr.write('\nstill saving the checkpoint, please wait...\n')
+            except OSError:
+                pass  # the terminal is gone (SIGHUP): saving goes on
 
     prepare_process()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    for signum in SUPERVISED_SIGNALS:
+        signal.signal(signum, on_signal)
     node = supervisor = session = None
     bar = ProgressBar(enabled=not options.no_progress)
     try:
@@ -388,26 +470,26 @@ def main(args=None) -> int:
         if not options.attach:
             children = graph_children(config, run_dir, options.record, not options.no_monitor)
             supervisor = GraphSupervisor(children, run_dir / 'logs')
-            supervisor.start(lambda child, code: node.stop(
-                f"child process '{child.spec.name}' ended unexpectedly ({describe_exit(code)}); "
-                f'its log: {child.log_path}', exit_code=1))
+            supervisor.start(lambda child, code: node.stop(_child_failure(child, code), 1))
         executor = make_executor()
         executor.add_node(node)
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        while not node.graph_ready and node.stop_reason is None and not stop_signal:
-            if time.monotonic() > deadline:
-                node.stop(f'no frame from the graph within {STARTUP_TIMEOUT_S:.0f} s (are '
-                          'fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
-            executor.spin_once(timeout_sec=0.1)
-        if node.stop_reason is None and not stop_signal:
-            node.create_timer(node.settings['progress_period'], lambda: bar.show(session))
-            node.begin_episode()
-        while rclpy.ok() and node.stop_reason is None and not stop_signal:
-            executor.spin_once(timeout_sec=0.1)
+        first_step = session.steps
+        try:
+            _wait_and_train(node, executor, bar, stop_signal)
+        except Exception as error:  # noqa: B902 - whatever a callback raised, save the work
+            node.stop(_failure(error, run_dir / 'logs'), 1)
         if stop_signal:
-            node.stop(f'stopped by {signal.Signals(stop_signal[0]).name}')
+            node.stop(*_signal_stop(stop_signal[0]))
+        if session.steps == first_step:
+            # A new run that failed at its start leaves no step-0 checkpoint in the way of
+            # running the same command again.
+            bar.message(f'{node.stop_reason}; nothing trained, no checkpoint written')
+            return node.exit_code
         path = session.save()
-        bar.message(f'{node.stop_reason}; checkpoint saved: {path} (step {session.steps}, '
+        reason, lost = node.stop_reason, session.agent.learner_lost
+        if lost is not None and lost not in reason:
+            reason, node.exit_code = f'{reason}; {lost}', node.exit_code or 1
+        bar.message(f'{reason}; checkpoint saved: {path} (step {session.steps}, '
                     f'{session.episodes} episodes)')
         if node.exit_code == 0 and not stop_signal:
             bar.message(f'resume with: ros2 run dqn_agent train --resume {run_dir}')

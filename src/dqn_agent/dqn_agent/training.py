@@ -31,7 +31,8 @@ from line_camera.actions import Action, action_set
 import numpy as np
 
 from .agent import DqnAgent
-from .checkpoint import check_compatible, CheckpointError, load_checkpoint, save_checkpoint
+from .checkpoint import (check_compatible, CheckpointError, load_checkpoint,
+                         remove_stale_temporaries, save_checkpoint)
 from .config import ConfigError, DqnConfig
 from .reward import EpisodeRules
 
@@ -145,7 +146,13 @@ class TrainingSession:
         if not resume and last.exists():
             raise TrainingError(f'{self.run_dir} already holds a run ({last}); resume it or '
                                 'choose another run directory')
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise TrainingError(f'cannot use {self.run_dir} as the run directory: '
+                                f'{error.strerror}') from None
+        for checkpoint in (last, self.run_dir / BEST_CHECKPOINT):
+            remove_stale_temporaries(checkpoint)
         self.agent = DqnAgent(config, len(self.actions), device=device)
         self.episodes = 0
         self._rewards: deque[float] = deque(maxlen=AVERAGE_WINDOW)

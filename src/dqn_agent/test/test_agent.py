@@ -1,9 +1,11 @@
 """DqnAgent: the update moves Q toward its target, seeds repeat, state round trips."""
 
 import copy
+import os
+import signal
 import threading
 
-from dqn_agent.agent import DqnAgent, linear_epsilon, mirror_map_of
+from dqn_agent.agent import DqnAgent, LearnerError, linear_epsilon, mirror_map_of
 from dqn_agent.config import DqnConfig
 from dqn_agent.cpu_placement import process_cpus, thread_cpu_sets
 import numpy as np
@@ -254,13 +256,52 @@ def test_learner_process_checkpoint_round_trip_and_restore():
             assert torch.equal(restored.online.state_dict()[name], tensor)
 
 
-def test_a_dead_learner_process_is_a_clear_error():
+@pytest.mark.parametrize('checkpointed', [False, True])
+def test_a_dead_learner_process_is_a_clear_error_and_what_acting_holds_still_resumes(
+        checkpointed):
     config = small_config(learner='process', learning_starts=50)
     with DqnAgent(config, 3) as agent:
-        agent._schedule.process.kill()
+        task = ToyTask(4)
+        run(agent, task, 200)
+        checkpoint = copy.deepcopy(agent.get_state()) if checkpointed else None
+        run(agent, task, 100)
+        agent._schedule.process.kill()  # as the kernel's OOM killer would
         agent._schedule.process.join()
-        with pytest.raises(RuntimeError, match='learner process ended'):
-            run(agent, ToyTask(4), 300)
+        with pytest.raises(LearnerError, match=r'learner process ended unexpectedly \(killed '
+                                               r'by SIGKILL\)'):
+            run(agent, task, 300)
+        state = copy.deepcopy(agent.get_state(include_replay=True))
+        assert state['learner_lost'] == agent.learner_lost
+        acting = copy.deepcopy(agent.online.state_dict())
+        steps, updates = agent.steps, agent.stats.updates
+    assert state['steps'] == steps and state['updates'] == updates > 0
+    for name, tensor in acting.items():
+        assert torch.equal(state['online'][name], tensor)
+    if checkpointed:
+        assert f'saved as of update {checkpoint["updates"]}' in state['learner_lost']
+        for name, tensor in checkpoint['target'].items():
+            assert torch.equal(state['target'][name], tensor)
+        assert state['optimizer']['state'].keys() == checkpoint['optimizer']['state'].keys()
+    else:
+        assert 'optimizer state and target network are lost' in state['learner_lost']
+        assert not state['optimizer']['state']
+    with DqnAgent(small_config(seed=7), 3) as resumed:
+        resumed.set_state(state)
+        run(resumed, ToyTask(5), 100)
+        assert resumed.get_state()['updates'] > updates
+        assert resumed.learner_lost is None
+
+
+def test_the_learner_process_ignores_the_signals_the_trainer_handles():
+    with DqnAgent(small_config(learner='process', learning_starts=50), 3) as agent:
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            # At once, while it still starts up, and again once it runs.
+            os.kill(agent._schedule.process.pid, signum)
+        run(agent, ToyTask(4), 100)
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            os.kill(agent._schedule.process.pid, signum)
+        run(agent, ToyTask(4), 100)
+        assert agent.get_state()['updates'] > 0 and agent.learner_lost is None
 
 
 def test_without_enough_shared_memory_the_learner_runs_in_a_thread(monkeypatch):

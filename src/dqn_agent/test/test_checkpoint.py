@@ -1,9 +1,11 @@
 """Checkpoints: atomic round trip; corrupt, truncated, foreign and incompatible files refused."""
 
+import math
 import os
 
 from dqn_agent.checkpoint import (check_compatible, CheckpointError, FORMAT_VERSION,
-                                  load_checkpoint, save_checkpoint)
+                                  load_checkpoint, MAX_ANGULAR_Z, MAX_LINEAR_X,
+                                  remove_stale_temporaries, save_checkpoint)
 from dqn_agent.network import QNetwork
 import pytest
 import torch
@@ -107,3 +109,52 @@ def test_incompatible_action_set_or_frame_stack(tmp_path):
         check_compatible(loaded, path, ['L0.5', 'F0.2', 'R0.5', 'FL', 'FR'], 1)
     with pytest.raises(CheckpointError, match='frame_stack 1, not 4'):
         check_compatible(loaded, path, ['L0.5', 'F0.2', 'R0.5'], 4)
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'online': [1, 2, 3]}, 'holds no weights'),
+    ({'online': {'conv1.weight': 'text'}}, 'holds no weights'),
+    ({'actions': 3}, 'no action list'),
+    ({'actions': [['L0.5', 0.0, 0.5], ['F0.2', 0.2], ['R0.5', 0.0, -0.5]]}, 'not \\[name'),
+    ({'actions': [['L0.5', 0.0, 0.5], ['F0.2', 'fast', 0.0], ['R0.5', 0.0, -0.5]]}, 'not \\[name'),
+    ({'actions': [['L0.5', 0.0, 0.5], ['F0.2', math.nan, 0.0], ['R0.5', 0.0, -0.5]]},
+     "'F0.2' drives at nan m/s"),
+    ({'actions': [['L0.5', 0.0, 1e308], ['F0.2', 0.2, 0.0], ['R0.5', 0.0, -0.5]]},
+     'at most 2 m/s and 10 rad/s'),
+    ({'network': {'in_channels': 1, 'n_actions': 3, 'size': 10**6}}, 'size 1000000'),
+    ({'network': {'in_channels': 1, 'n_actions': 3, 'size': 'big'}}, 'no usable network'),
+    ({'network': [1, 3, 84]}, 'no usable network'),
+    ({'agent': 'nothing'}, 'no usable network description or agent'),
+])
+def test_crafted_but_loadable_checkpoints_are_a_clear_error(tmp_path, change, message):
+    crafted = payload()
+    for key, value in change.items():
+        if key == 'online':
+            crafted['agent'] = {**crafted['agent'], 'online': value}
+        else:
+            crafted[key] = value
+    path = tmp_path / 'crafted.pt'
+    save_checkpoint(path, crafted)
+    with pytest.raises(CheckpointError, match=message):
+        load_checkpoint(path)
+
+
+def test_action_limits_are_the_largest_a_simulator_accepts():
+    from dataclasses import fields
+
+    from fwmr_sim.simulation import SimConfig
+
+    ranges = {field.name: field.metadata['range'] for field in fields(SimConfig)}
+    assert ranges['max_linear_speed'][1] == MAX_LINEAR_X
+    assert ranges['max_angular_speed'][1] == MAX_ANGULAR_Z
+
+
+def test_stale_temporary_files_are_removed(tmp_path):
+    path = tmp_path / 'last.pt'
+    save_checkpoint(path, payload())
+    stale = [tmp_path / '.last.pt.k2j3h4.tmp', tmp_path / '.last.pt.x.tmp']
+    for leftover in stale:
+        leftover.write_bytes(b'')  # what a SIGKILL during a save leaves
+    (tmp_path / '.best.pt.a.tmp').write_bytes(b'')
+    assert sorted(remove_stale_temporaries(path)) == sorted(stale)
+    assert sorted(os.listdir(tmp_path)) == ['.best.pt.a.tmp', 'last.pt']

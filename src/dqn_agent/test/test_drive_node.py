@@ -21,6 +21,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
+import torch
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'drive.yaml'
 
@@ -109,11 +110,17 @@ def spin_for(executor, seconds: float) -> None:
 @pytest.mark.parametrize('content, message', [
     (None, 'does not exist'),
     (b'not a checkpoint at all', 'cannot be read'),
+    ('nan', "action 'F0.2' drives at nan m/s"),
 ])
-def test_missing_or_corrupt_checkpoint_exits_1_with_a_clear_message(tmp_path, content, message):
+def test_missing_corrupt_or_crafted_checkpoint_exits_1_with_a_clear_message(
+        tmp_path, checkpoint, content, message):
     path = tmp_path / 'last.pt'
-    if content is not None:
+    if isinstance(content, bytes):
         path.write_bytes(content)
+    elif content is not None:  # a loadable checkpoint whose forward action is no speed
+        crafted = torch.load(checkpoint, weights_only=True)
+        crafted['actions'][1][1] = float(content)
+        torch.save(crafted, path)
     result = subprocess.run(
         [sys.executable, '-m', 'dqn_agent.drive_node', '--ros-args', '-p',
          f'checkpoint:={path}'], capture_output=True, text=True, timeout=60)

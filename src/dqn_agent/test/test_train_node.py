@@ -1,9 +1,11 @@
-"""train's command line: the children it starts, options that do not go together."""
+"""train's command line, the children it starts, and how it words the way a run ends."""
 
 from pathlib import Path
+import signal
 
 from dqn_agent.config import DqnConfig
-from dqn_agent.train_node import _parse_arguments, graph_children
+from dqn_agent.train_node import (_failure, _parse_arguments, _signal_stop, ERROR_LOG,
+                                  graph_children)
 import pytest
 
 
@@ -23,3 +25,20 @@ def test_recording_without_the_monitor_is_refused(capsys):
         _parse_arguments(['--record', '--no-monitor'])
     assert raised.value.code == 2
     assert '--record is a monitor option' in capsys.readouterr().err
+
+
+def test_an_unexpected_error_is_one_line_and_its_traceback_goes_to_the_logs(tmp_path: Path):
+    try:
+        raise ValueError('replay frames must be uint8 (84, 84)\nand more')
+    except ValueError as error:
+        line = _failure(error, tmp_path / 'logs')
+    log = tmp_path / 'logs' / ERROR_LOG
+    assert line == ('stopped by an error: ValueError: replay frames must be uint8 (84, 84) '
+                    f'(traceback in {log})')
+    assert 'Traceback' in log.read_text() and 'and more' in log.read_text()
+
+
+def test_sighup_ends_with_exit_code_129_the_other_signals_with_0():
+    assert _signal_stop(signal.SIGHUP) == ('stopped by SIGHUP (the terminal or session '
+                                           'closed)', 129)
+    assert _signal_stop(signal.SIGTERM) == ('stopped by SIGTERM', 0)

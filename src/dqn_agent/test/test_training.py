@@ -2,6 +2,7 @@
 
 import csv
 import math
+from pathlib import Path
 import shutil
 from types import SimpleNamespace
 
@@ -221,3 +222,20 @@ def test_progress_and_health_expose_a_parked_policy(tmp_path):
     assert progress.eta_s == pytest.approx((1_000 - 120) / 100.0)
     assert math.isnan(progress.mean_reward) is False
     session.close()
+
+
+def test_an_unusable_run_directory_is_a_clear_error(tmp_path):
+    (tmp_path / 'file').write_text('')
+    for run_dir in (tmp_path / 'file' / 'run', Path('/proc/no_such_run')):
+        with pytest.raises(TrainingError, match='cannot use .* as the run directory'):
+            TrainingSession(small_config(), run_dir, tensorboard=False)
+
+
+def test_a_start_removes_the_temporary_files_of_a_killed_save(tmp_path):
+    session = TrainingSession(small_config(), tmp_path, tensorboard=False)
+    session.save()
+    session.close()
+    for name in ('.last.pt.k2j3h4.tmp', '.best.pt.x.tmp'):
+        (tmp_path / name).write_bytes(b'')  # what a SIGKILL during a save leaves
+    TrainingSession(small_config(), tmp_path, resume=True, tensorboard=False).close()
+    assert not list(tmp_path.glob('.*.tmp'))

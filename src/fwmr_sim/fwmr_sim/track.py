@@ -44,6 +44,8 @@ MAX_PATH_CHARS = 4096
 LOAD_TIMEOUT_S = 30.0
 # Dead ends of the thinned line up to this many half widths long are sharp corners' spurs.
 SPUR_RATIO = 5.0
+# Lines of a larger half width (px) are thinned at a coarser scale (_coarse_enough).
+MAX_THIN_HALF_WIDTH = 16.0
 # How far (m) a YAML start pose may be from the nearest line pixel, and how far its yaw
 # from the line's tangent.
 START_TOLERANCE = 0.05
@@ -1050,6 +1052,33 @@ def _smooth_loop(points: np.ndarray, sigma: float = 1.5) -> np.ndarray:
                      for axis in range(2)], axis=1)
 
 
+def _half_width(piece: np.ndarray) -> np.ndarray:
+    """Return each pixel's distance (px) to the floor, flat: the line's local half width."""
+    return cv2.distanceTransform(piece.astype(np.uint8), cv2.DIST_L2, 3).reshape(-1)
+
+
+def _coarse_enough(piece: np.ndarray, pad: int) -> tuple[np.ndarray, int, np.ndarray]:
+    """
+    Return the line piece (bool, ``pad`` px of zero border) at a scale thinning can afford.
+
+    Thinning peels a line one pixel layer a pass, so a line many times wider than needed for
+    its centreline (a scanned map, a filled blob) costs passes and memory for nothing: where
+    its half width exceeds MAX_THIN_HALF_WIDTH px, the piece is shrunk by the whole factor
+    that brings it there (a coarse pixel is line where most of its pixels are). Returns the
+    piece, the factor and :func:`_half_width` of the piece returned.
+    """
+    half_width = _half_width(piece)
+    scale = max(1, math.ceil(float(half_width.max()) / MAX_THIN_HALF_WIDTH))
+    if scale == 1:
+        return piece, 1, half_width
+    core = piece[pad:-pad, pad:-pad]
+    height, width = core.shape
+    core = np.pad(core, ((0, -height % scale), (0, -width % scale)))
+    blocks = core.reshape(core.shape[0] // scale, scale, core.shape[1] // scale, scale)
+    coarse = np.pad(2 * blocks.sum(axis=(1, 3), dtype=np.int32) > scale * scale, pad)
+    return coarse, scale, _half_width(coarse)
+
+
 def _confined(path: Path, folder: Path) -> bool:
     """Tell whether ``path`` is relative, has no ``..`` and stays in ``folder``, links followed."""
     return (not path.is_absolute() and '..' not in path.parts
@@ -1089,13 +1118,14 @@ def load_track_yaml(path, *, confined: bool = False,
     is ``(255 - v) / 255`` (``v / 255`` with negate; colour channels averaged) and the line
     is every pixel with occupancy above ``occupied_thresh``. The line piece nearest the start
     must enclose exactly one area of floor; it is thinned to a skeleton (Zhang-Suen; the line
-    should be 3 px wide or more), dead ends no longer than a few times the line's half width
-    there (what thinning leaves at sharp corners) are dropped and longer ones refused, and
-    the loop is traced from the point nearest ``start`` in the direction of its yaw, smoothed
-    and resampled at 5 mm. ``confined``: the YAML path must be relative and inside the
-    working directory, and the image inside the YAML's folder (links followed), for a path
-    an untrusted peer names. Loading takes at most about ``timeout_s``. Every problem raises
-    :class:`TrackError` naming the file, before the image is decoded where possible.
+    should be 3 px wide or more; one over 32 px wide is thinned at a coarser scale), dead
+    ends no longer than a few times the line's half width there (what thinning leaves at
+    sharp corners) are dropped and longer ones refused, and the loop is traced from the
+    point nearest ``start`` in the direction of its yaw, smoothed and resampled at 5 mm.
+    ``confined``: the YAML path must be relative and inside the working directory, and the
+    image inside the YAML's folder (links followed), for a path an untrusted peer names.
+    Loading takes at most about ``timeout_s``. Every problem raises :class:`TrackError`
+    naming the file, before the image is decoded where possible.
     """
     if len(str(path)) > MAX_PATH_CHARS:
         raise TrackError(f'track file path of {len(str(path))} characters: longer than a path '
@@ -1150,19 +1180,20 @@ def load_track_yaml(path, *, confined: bool = False,
     if enclosed > 1:
         fail(f'the line branches or crosses itself (it encloses {enclosed} separate areas of '
              'floor); a track must be one closed line')
+    piece, scale, half_width = _coarse_enough(piece, pad)
     skeleton, branches = _prune_ends(_thin(piece, deadline), deadline)
     if not skeleton.any():
         fail('the line does not form a closed loop')
-    half_width = cv2.distanceTransform(piece.astype(np.uint8), cv2.DIST_L2, 3).reshape(-1)
     for length, roots in branches:
         # Thinning leaves a spur toward every sharp outer corner, as long as the line's half
         # width there divided by sin(corner angle / 2): down to a corner of 23 degrees it is
         # at most SPUR_RATIO half widths. Longer dead ends are branches of the line.
         if length > SPUR_RATIO * float(half_width[roots].max()) + 1.0:
-            fail(f'the line branches or crosses itself (a dead end {length * res:.3f} m '
-                 'long); a track must be one closed line')
+            fail(f'the line branches or crosses itself (a dead end {length * scale * res:.3f} '
+                 'm long); a track must be one closed line')
     skeleton_rows, skeleton_cols = np.nonzero(skeleton)
-    piece_row, piece_col = start_row - top + pad, start_col - left + pad
+    piece_row = (start_row - top - (scale - 1) / 2.0) / scale + pad
+    piece_col = (start_col - left - (scale - 1) / 2.0) / scale + pad
     first = int(np.argmin(np.hypot(skeleton_rows - piece_row, skeleton_cols - piece_col)))
     yaw_in_image = start_yaw - origin_yaw
     loop = _trace_loop(skeleton, (int(skeleton_rows[first]), int(skeleton_cols[first])),
@@ -1176,9 +1207,10 @@ def load_track_yaml(path, *, confined: bool = False,
         fail('the line branches or crosses itself (the skeleton has pixels off the traced '
              'loop); a track must be one closed line')
 
-    rows, cols = np.array(loop, dtype=np.float64).T
-    pixel_x = (cols - pad + left + 0.5) * res
-    pixel_y = (height - (rows - pad + top) - 0.5) * res
+    # Back to the image's pixels: a coarse pixel's centre is the middle of the ones it covers.
+    rows, cols = (np.array(loop, dtype=np.float64).T - pad) * scale + (scale - 1) / 2.0
+    pixel_x = (cols + left + 0.5) * res
+    pixel_y = (height - (rows + top) - 0.5) * res
     world = np.stack([origin_x + cos_o * pixel_x - sin_o * pixel_y,
                       origin_y + sin_o * pixel_x + cos_o * pixel_y], axis=1)
     traced = Track(path.stem, _smooth_loop(world))

@@ -638,11 +638,13 @@ def test_overlong_names_are_refused():
         resolve_track('x' * 300 + '.yaml')
 
 
-def write_disc_map(folder, size):
-    """Write a filled disc filling a ``size`` x ``size`` image, start on it; return the YAML."""
+def write_disc_map(folder, size, hole=0):
+    """Write a disc filling a ``size`` x ``size`` image, start on it; return the YAML path."""
     folder.mkdir()
     grey = np.full((size, size), 255, dtype=np.uint8)
     cv2.circle(grey, (size // 2, size // 2), size // 2 - 2, 0, -1)
+    if hole:
+        cv2.circle(grey, (size // 2, size // 2), hole, 255, -1)
     cv2.imwrite(str(folder / 'disc.png'), grey, [cv2.IMWRITE_PNG_COMPRESSION, 9])
     centre = size * 0.0005
     rewrite(folder / 'disc.yaml', {'image': 'disc.png', 'resolution': 0.001,
@@ -650,13 +652,17 @@ def write_disc_map(folder, size):
     return folder / 'disc.yaml'
 
 
-@pytest.mark.parametrize('size', [1500, 6000])
-def test_filled_disc_is_refused_in_bounded_time_and_memory(tmp_path, size):
-    path = write_disc_map(tmp_path / 'disc', size)
+@pytest.mark.parametrize('size, hole, message', [
+    (1500, 0, 'encloses no floor'), (6000, 0, 'encloses no floor'),
+    # One enclosed speck of floor: a loop to the topology, thinned at a coarse scale.
+    (6000, 10, 'does not form a closed loop')])
+def test_filled_disc_is_refused_in_bounded_time_and_memory(tmp_path, size, hole, message):
+    path = write_disc_map(tmp_path / 'disc', size, hole)
     assert size < 6000 or path.with_suffix('.png').stat().st_size < 100_000
-    seconds, message, peak_mb, _ = load_in_child(path)
-    # Before: 16-48 s (1500 px) and over 150 s (6000 px) in the per-layer thinning.
-    assert message and 'encloses no floor' in message
+    seconds, error, peak_mb, _ = load_in_child(path)
+    # Before: 16-48 s (1500 px) and over 150 s (6000 px) in the per-layer thinning; with the
+    # hole, linear thinning alone still took 8-20 s and 630 MB.
+    assert error and message in error
     assert seconds < 20.0 and peak_mb < 600.0
 
 

@@ -8,9 +8,11 @@ paired by stamp), keeps :class:`~line_error_monitor.statistics.TrackingStatistic
 """
 
 import csv
+import io
 import math
+import os
 import sys
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Twist
@@ -42,6 +44,8 @@ STEP_COLUMNS = ('stamp_s', 'episode', 'error_px', 'setpoint_px', 'seen', 'cross_
 SUMMARY_COLUMNS = ('stamp_s', 'episode', 'level') + SUMMARY_KEYS
 # Reliable with room for a burst: per-frame topics must not silently drop steps.
 STEP_QOS = QoSProfile(depth=100)
+# CSV rows buffered before they are written even without a flush.
+CSV_BUFFER_BYTES = 1 << 16
 
 # name: (default, description, (low, high) or None)
 PARAMETERS = {
@@ -101,24 +105,67 @@ def diagnostic_level(summary: Dict[str, float], warn_lost_share: float,
 
 
 class _CsvLog:
-    """A CSV file with a header row, flushed on demand."""
+    """
+    A CSV file with a header row, written in whole rows on ``flush``.
 
-    def __init__(self, path: str, columns: Sequence[str]):
+    A write that fails (a full disk, a file size limit) is logged once; the file is cut back
+    to its last complete row and written no more, and the node goes on without it.
+    """
+
+    def __init__(self, path: str, columns: Sequence[str], log: Callable[[str], None]):
         try:
-            self._file = open(path, 'w', newline='')
+            self._fd: Optional[int] = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC,
+                                              0o666)
         except OSError as error:
             raise MonitorSetupError(f'cannot write CSV {path}: {error.strerror}') from None
-        self._writer = csv.writer(self._file)
+        self._path = path
+        self._log = log
+        self._complete_bytes = 0
+        self._rows = io.StringIO()
+        self._writer = csv.writer(self._rows)
         self._writer.writerow(columns)
 
     def write(self, row: Sequence) -> None:
+        if self._fd is None:
+            return
         self._writer.writerow([format_value(value) for value in row])
+        if self._rows.tell() >= CSV_BUFFER_BYTES:
+            self.flush()
 
     def flush(self) -> None:
-        self._file.flush()
+        if self._fd is None or self._rows.tell() == 0:
+            return
+        data = self._rows.getvalue().encode()
+        self._rows.seek(0)
+        self._rows.truncate()
+        written = 0
+        try:
+            while written < len(data):
+                written += os.write(self._fd, memoryview(data)[written:])
+        except OSError as error:
+            self._log(f'cannot write CSV {self._path} ({error.strerror}): it ends at its last '
+                      'complete row and gets no more rows; the statistics go on')
+            # The rows that made it whole stay: cut after the last line end written.
+            self._complete_bytes += data.rfind(b'\n', 0, written) + 1
+            try:
+                os.ftruncate(self._fd, self._complete_bytes)
+            except OSError:
+                pass
+            self._close_file()
+            return
+        self._complete_bytes += written
+
+    def _close_file(self) -> None:
+        try:
+            os.close(self._fd)
+        except OSError:
+            pass
+        self._fd = None
 
     def close(self) -> None:
-        self._file.close()
+        self.flush()
+        if self._fd is not None:
+            self._close_file()
 
 
 def _stamp_ns(msg) -> int:
@@ -164,7 +211,7 @@ class LineErrorMonitorNode(Node):
         path = self.config[parameter]
         if not path:
             return None
-        log = _CsvLog(path, columns)
+        log = _CsvLog(path, columns, self.get_logger().error)
         self._outputs.append(log)
         return log
 
