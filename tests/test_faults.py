@@ -416,13 +416,15 @@ def test_a_full_disk_stops_the_monitor_csv_at_a_whole_row_and_the_monitor_runs_o
         wait_for(lambda: errors.get_subscription_count() > 0, 30, what='monitor subscribed')
         message = PointStamped()
         message.point.x, message.point.y, message.point.z = 12.5, 252.5, 1.0
-        for step in range(1, 3000):
-            message.header.stamp = Time(sec=step // 10, nanosec=step % 10 * 100_000_000)
-            errors.publish(message)
-            if step % 50 == 0:
-                rclpy.spin_once(ros_node, timeout_sec=0.01)
-        spin_until(ros_node, lambda: 'cannot write CSV' in monitor.output(), 30,
-                   what='the monitor noticing the full disk')
+        step, deadline = 0, time.monotonic() + 60
+        # Rows until the file reaches the limit (a slow monitor may drop some of a burst).
+        while 'cannot write CSV' not in monitor.output() and time.monotonic() < deadline:
+            for _ in range(100):
+                step += 1
+                message.header.stamp = Time(sec=step // 10, nanosec=step % 10 * 100_000_000)
+                errors.publish(message)
+            rclpy.spin_once(ros_node, timeout_sec=0.05)
+        assert 'cannot write CSV' in monitor.output(), monitor.output()
         diagnostics.clear()
         spin_until(ros_node, lambda: len(diagnostics) >= 2, 10, what='diagnostics after it')
         assert monitor.is_running()
