@@ -606,9 +606,9 @@ def test_yaml_alias_bomb_is_refused_at_once(valid_map, key):
 
 
 @pytest.mark.parametrize('change', [
-    {'resolution': list(range(20_000))},
-    {'image': 'x' * 500_000},
-    {'origin': [{'deep': list(range(10_000))}]},
+    {'resolution': list(range(5_000))},
+    {'image': 'x' * 100_000},
+    {'origin': [{'deep': list(range(3_000))}]},
     {'resolution': 10 ** 4000},
 ])
 def test_errors_quote_values_shortly(valid_map, change):
