@@ -13,7 +13,8 @@ Faults and bad input against real node processes over real DDS: nothing crashes,
   one line naming the cause and a checkpoint of the step it reached, which resumes;
 * state images of a wrong size or encoding: skipped, logged once per kind, the episode cut
   off, training goes on;
-* a disk that fills under the monitor: one line, its CSV ends at a complete row, it runs on.
+* a disk that fills under the monitor: one line per file, its CSV ends at a complete row, it
+  runs on.
 """
 
 import csv
@@ -407,30 +408,37 @@ def test_a_full_disk_stops_the_monitor_csv_at_a_whole_row_and_the_monitor_runs_o
     path = tmp_path / 'monitor.csv'
     limit = 16 * 1024
     errors = ros_node.create_publisher(PointStamped, '/line_error', 100)
+    images = ros_node.create_publisher(Image, '/camera/image_raw', qos_profile_sensor_data)
     diagnostics = []
     ros_node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
-    parameters = {'csv_path': str(path), 'publish_period': 0.2}
+    parameters = {'csv_path': str(path), 'record_path': str(tmp_path / 'run.mcap'),
+                  'publish_period': 0.2}
+    failures = ('cannot write CSV', 'cannot write recording')
     # A file-size limit makes the write past it fail (EFBIG), as a full disk would.
     with NodeProcess('line_error_monitor', 'monitor', parameters=parameters, log_dir=tmp_path,
                      preexec=_limit_file_size(limit)) as monitor:
-        wait_for(lambda: errors.get_subscription_count() > 0, 30, what='monitor subscribed')
+        wait_for(lambda: errors.get_subscription_count() > 0
+                 and images.get_subscription_count() > 0, 30, what='monitor subscribed')
         message = PointStamped()
         message.point.x, message.point.y, message.point.z = 12.5, 252.5, 1.0
+        image = ndarray_to_image(line_frame(vertical_line(280.0)), 'rgb8')
         step, deadline = 0, time.monotonic() + 60
-        # Rows until the file reaches the limit (a slow monitor may drop some of a burst).
-        while 'cannot write CSV' not in monitor.output() and time.monotonic() < deadline:
+        # Until both files reach the limit (a slow monitor may drop some of a burst).
+        while (not all(failure in monitor.output() for failure in failures)
+               and time.monotonic() < deadline):
             for _ in range(100):
                 step += 1
                 message.header.stamp = Time(sec=step // 10, nanosec=step % 10 * 100_000_000)
                 errors.publish(message)
+            images.publish(image)  # the recording's 1 MB chunks fill with frames
             rclpy.spin_once(ros_node, timeout_sec=0.05)
-        assert 'cannot write CSV' in monitor.output(), monitor.output()
         diagnostics.clear()
         spin_until(ros_node, lambda: len(diagnostics) >= 2, 10, what='diagnostics after it')
         assert monitor.is_running()
         log = monitor.output()
     assert 'Traceback' not in log, log
-    assert log.count('cannot write CSV') == 1, log
+    for failure in failures:
+        assert log.count(failure) == 1, log
     data = path.read_bytes()
     assert 0 < len(data) <= limit and data.endswith(b'\r\n')
     rows = list(csv.reader(data.decode().splitlines()))

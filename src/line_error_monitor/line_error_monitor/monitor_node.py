@@ -237,7 +237,16 @@ class LineErrorMonitorNode(Node):
         resolved = self.resolve_topic_name(topic)
 
         def record(data: bytes) -> None:
-            self.recorder.write(resolved, data, self.get_clock().now().nanoseconds)
+            if self.recorder is None:
+                return
+            try:
+                self.recorder.write(resolved, data, self.get_clock().now().nanoseconds)
+            except OSError as error:
+                self.get_logger().error(f'cannot write recording {self.recorder.path} '
+                                        f'({error.strerror}): it ends here; the statistics go '
+                                        'on')
+                self.recorder.abandon()
+                self.recorder = None
         return record
 
     def _on_line_error(self, msg: PointStamped) -> None:

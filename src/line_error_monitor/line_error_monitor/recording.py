@@ -145,3 +145,12 @@ class McapRecorder:
             self._closed = True
             self._writer.finish()
             self._stream.close()
+
+    def abandon(self) -> None:
+        """Close the file as it is, without a summary: after a write failed (a full disk)."""
+        if not self._closed:
+            self._closed = True
+            try:
+                self._stream.close()
+            except OSError:
+                pass  # what the buffer still held cannot be written either
