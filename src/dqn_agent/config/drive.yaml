@@ -4,6 +4,7 @@ dqn_drive:
     checkpoint: ''
     device: cpu
     torch_threads: 1
+    numerics: auto
     episode_gap_s: 1.0
     start_graph: true
     track: default

@@ -36,8 +36,14 @@ dqn_agent:
     - seed:3
     - reversed:seed:3
     checkpoint_interval: 10000
+    eval_interval: 10000
+    eval_tracks:
+    - seed:901
+    - reversed:seed:902
+    - seed:903
+    eval_max_steps: 3000
     save_replay: false
     torch_threads: 1
     learner: process
     cpu_affinity: auto
-    bf16_autocast: true
+    numerics: auto

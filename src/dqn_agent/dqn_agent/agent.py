@@ -17,8 +17,6 @@ bit-for-bit repeatable (when a copy lands depends on timing); ``'sync'`` is.
 
 import contextlib
 import copy
-from dataclasses import dataclass
-import math
 from multiprocessing.util import Finalize
 import shutil
 import signal
@@ -31,12 +29,14 @@ import warnings
 from line_camera.actions import action_set, mirror_action_index
 import numpy as np
 import torch
-from torch.nn import functional
 
 from . import cpu_placement
+from .calibration import choose_acting_numerics, choose_update_numerics, NumericsChoice
 from .config import DqnConfig
+from .learner import AgentStats, Learner
 from .network import QNetwork
-from .replay import Batch, FrameStack, ReplayBuffer
+from .numerics import Numerics
+from .replay import FrameStack, ReplayBuffer
 
 MAX_UPDATE_BACKLOG = 2
 SHARED_MEMORY_DIR = '/dev/shm'
@@ -52,13 +52,6 @@ SUPERVISED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 # The acting thread must get the GIL back quickly from the learner thread: the default 5 ms
 # switch interval would add up to 5 ms to a lockstep round trip of about 6 ms.
 LEARNER_SWITCH_INTERVAL_S = 0.0005
-
-
-def bf16_supported(device: torch.device) -> bool:
-    """Tell whether bfloat16 autocast is computed natively (not emulated) on ``device``."""
-    if device.type == 'cuda':
-        return torch.cuda.is_bf16_supported()
-    return device.type == 'cpu' and torch.ops.mkldnn._is_mkldnn_bf16_supported()
 
 
 def mirror_map_of(action_set_name: str) -> list[int]:
@@ -77,99 +70,6 @@ class LearnerError(RuntimeError):
     """The learner thread or process failed or ended; the acting side keeps what it has."""
 
 
-@dataclass
-class AgentStats:
-    """Latest learning figures: loss and mean Q of the last update, and update count."""
-
-    last_loss: float = math.nan
-    mean_q: float = math.nan
-    updates: int = 0
-
-
-class _Learner:
-    """The learning network, its target network, the optimizer and one DQN update."""
-
-    def __init__(self, config: DqnConfig, net: QNetwork, replay: ReplayBuffer,
-                 replay_lock: threading.Lock, mirror_map: np.ndarray | None,
-                 device: torch.device) -> None:
-        self.config = config
-        self.net = net
-        self.target = QNetwork(net.in_channels, net.n_actions).to(device)
-        self.target.load_state_dict(net.state_dict())
-        self.target.requires_grad_(False)
-        # One fused kernel per parameter: the per-operation loop cost ~15% of an update on CPU.
-        self.optimizer = torch.optim.Adam(net.parameters(), lr=config.learning_rate,
-                                          eps=config.adam_eps, fused=True)
-        self.replay = replay
-        self.replay_lock = replay_lock
-        self.mirror_map = mirror_map
-        self.mirror_rng = np.random.default_rng([config.seed, 2])
-        self.device = device
-        self.bf16 = config.bf16_autocast and bf16_supported(device)
-        self.stats = AgentStats()
-
-    def _tensors(self, batch: Batch) -> tuple[torch.Tensor, ...]:
-        states, next_states, actions = batch.states, batch.next_states, batch.actions
-        if self.mirror_map is not None:
-            # In place on the batch's own copies, only the chosen rows (a masked torch.where
-            # over the whole batch cost 5% of an update).
-            flip = self.mirror_rng.random(len(actions)) < 0.5
-            states[flip] = states[flip, ..., ::-1]
-            next_states[flip] = next_states[flip, ..., ::-1]
-            actions = np.where(flip, self.mirror_map[actions], actions)
-        return tuple(torch.from_numpy(array).to(self.device) for array in (
-            states, actions, batch.returns, next_states, batch.discounts))
-
-    def update(self) -> None:
-        """Sample a minibatch, take one Adam step, copy the target network when due."""
-        # Adam's moment estimates of weights that get no gradient (dead ReLU units) decay
-        # through the subnormal range, where x86 arithmetic is many times slower: 15% of the
-        # optimizer state after 14k training steps, one update 22 instead of 19 ms. Flushed to
-        # zero in the thread that runs the update (they are far below Adam's eps anyway).
-        torch.set_flush_denormal(True)
-        with self.replay_lock:
-            batch = self.replay.sample(self.config.batch_size)
-        states, actions, returns, next_states, discounts = self._tensors(batch)
-        with torch.autocast(self.device.type, dtype=torch.bfloat16,
-                            enabled=self.bf16):
-            q_values = self.net(states).gather(1, actions[:, None]).squeeze(1).float()
-            with torch.no_grad():
-                next_target_q = self.target(next_states).float()
-                if self.config.double_dqn:
-                    next_actions = self.net(next_states).argmax(dim=1, keepdim=True)
-                    next_q = next_target_q.gather(1, next_actions).squeeze(1)
-                else:
-                    next_q = next_target_q.max(dim=1).values
-                td_target = returns + discounts * next_q
-        if self.config.loss == 'huber':
-            loss = functional.smooth_l1_loss(q_values, td_target)
-        else:
-            loss = 0.5 * functional.mse_loss(q_values, td_target)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if self.config.max_grad_norm > 0:
-            torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.config.max_grad_norm)
-        self.optimizer.step()
-        updates = self.stats.updates + 1
-        if updates % self.config.target_update_interval == 0:
-            self.target.load_state_dict(self.net.state_dict())
-        self.stats = AgentStats(float(loss.detach()), float(q_values.detach().mean()), updates)
-
-    def state_dict(self) -> dict:
-        """Return the learning side of a checkpoint: both networks, optimizer, counters."""
-        return {'online': self.net.state_dict(), 'target': self.target.state_dict(),
-                'optimizer': self.optimizer.state_dict(), 'updates': self.stats.updates,
-                'mirror': self.mirror_rng.bit_generator.state}
-
-    def load_state_dict(self, state: dict) -> None:
-        """Restore what :meth:`state_dict` returned."""
-        self.net.load_state_dict(state['online'])
-        self.target.load_state_dict(state['target'])
-        self.optimizer.load_state_dict(state['optimizer'])
-        self.stats = AgentStats(updates=int(state['updates']))
-        self.mirror_rng.bit_generator.state = state['mirror']
-
-
 def _copy_weights(source: QNetwork, destination_parameters, lock) -> None:
     """Copy ``source``'s parameters into ``destination_parameters`` under ``lock``."""
     with lock, torch.no_grad():
@@ -182,7 +82,7 @@ class _SyncSchedule:
 
     lost = None
 
-    def __init__(self, learner: _Learner) -> None:
+    def __init__(self, learner: Learner) -> None:
         self.learner = learner
 
     @property
@@ -214,7 +114,7 @@ class _ThreadSchedule:
     # A failed thread leaves the learner's state in this process: nothing is lost.
     lost = None
 
-    def __init__(self, learner: _Learner, acting_net: QNetwork, acting_lock: threading.Lock,
+    def __init__(self, learner: Learner, acting_net: QNetwork, acting_lock: threading.Lock,
                  torch_threads: int) -> None:
         self.learner = learner
         self.acting_net = acting_net
@@ -294,7 +194,7 @@ class _ThreadSchedule:
 
 def _learner_process_main(config: DqnConfig, n_actions: int, acting_parameters: list,
                           replay_arrays: dict, replay_lock, acting_lock,
-                          mirror_map: np.ndarray | None, device: str,
+                          mirror_map: np.ndarray | None, device: str, numerics: Numerics,
                           cpus: set[int] | None, connection) -> None:
     """
     Run the learner process: answer 'update', 'state', 'load' and 'stop' requests in order.
@@ -319,7 +219,7 @@ def _learner_process_main(config: DqnConfig, n_actions: int, acting_parameters: 
     with torch.no_grad():
         for parameter, acting in zip(net.parameters(), acting_parameters):
             parameter.copy_(acting)
-    learner = _Learner(config, net, replay, replay_lock, mirror_map, device)
+    learner = Learner(config, net, replay, replay_lock, mirror_map, device, numerics)
     try:
         while True:
             try:
@@ -416,7 +316,8 @@ class _ProcessSchedule:
 
     def __init__(self, config: DqnConfig, acting_net: QNetwork, replay: ReplayBuffer,
                  context, replay_lock, acting_lock, mirror_map: np.ndarray | None,
-                 device: torch.device, cpus: set[int] | None = None) -> None:
+                 device: torch.device, numerics: Numerics,
+                 cpus: set[int] | None = None) -> None:
         replay_arrays = replay.share_memory()
         acting_net.share_memory()
         self._connection, child_connection = context.Pipe()
@@ -424,8 +325,8 @@ class _ProcessSchedule:
             target=_learner_process_main, name='dqn-learner', daemon=True,
             args=(config, acting_net.n_actions,
                   [parameter.detach() for parameter in acting_net.parameters()],
-                  replay_arrays, replay_lock, acting_lock, mirror_map, str(device), cpus,
-                  child_connection))
+                  replay_arrays, replay_lock, acting_lock, mirror_map, str(device), numerics,
+                  cpus, child_connection))
         with _supervised_signals_blocked():
             self.process.start()
         child_connection.close()
@@ -488,8 +389,7 @@ class _ProcessSchedule:
         config, acting_net, replay, mirror_map, device = self._orphan
         with self.acting_lock:
             net = copy.deepcopy(acting_net)
-        state = _Learner(config, net, replay, self.replay_lock, mirror_map,
-                         device).state_dict()
+        state = Learner(config, net, replay, self.replay_lock, mirror_map, device).state_dict()
         if self._last_state is not None:
             for part in ('target', 'optimizer', 'mirror'):
                 state[part] = self._last_state[part]
@@ -579,8 +479,17 @@ class DqnAgent:
         self.n_actions = n_actions
         self.device = torch.device(device)
         torch.set_num_threads(config.torch_threads)
+        # Timed before the seed is set: the timing's own networks draw random weights.
+        update = choose_update_numerics(config.numerics, config, n_actions, self.device)
+        acting = (NumericsChoice('acting', update.numerics, 'learner=sync: the network of the '
+                                 'updates acts') if config.learner == 'sync' else
+                  choose_acting_numerics(config.numerics, config.frame_stack, n_actions,
+                                         self.device))
+        self.numerics = {'update': update, 'acting': acting}
+        update_numerics = update.numerics
         torch.manual_seed(config.seed)
         self.online = QNetwork(config.frame_stack, n_actions).to(self.device)
+        self.online.set_numerics(self.numerics['acting'].numerics)
         self.replay = ReplayBuffer(config.replay_capacity, frame_stack=config.frame_stack,
                                    n_step=config.n_step, gamma=config.gamma,
                                    seed=(config.seed, 1))
@@ -599,7 +508,7 @@ class DqnAgent:
                               f'{free / 2**20:.0f} MiB free: learning in a thread instead '
                               '(enlarge it, e.g. docker run --shm-size, to use a process)')
                 self.learner_mode = 'thread'
-        self._learner: _Learner | None = None
+        self._learner: Learner | None = None
         self._replay_lock = threading.Lock()
         self._acting_lock = threading.Lock()
         # The CPUs this process ran on before the agent placed it: close() gives them back.
@@ -613,7 +522,8 @@ class DqnAgent:
             try:
                 self._schedule = _ProcessSchedule(config, self.online, self.replay, context,
                                                   replay_lock, acting_lock, mirror,
-                                                  self.device, placement and placement[1])
+                                                  self.device, update_numerics,
+                                                  placement and placement[1])
                 self._replay_lock = self._schedule.replay_lock
                 self._acting_lock = self._schedule.acting_lock
                 if placement is not None and cpu_placement.pin_process(placement[0]):
@@ -625,13 +535,13 @@ class DqnAgent:
         if self.learner_mode == 'thread':
             learning_net = QNetwork(config.frame_stack, n_actions).to(self.device)
             learning_net.load_state_dict(self.online.state_dict())
-            self._learner = _Learner(config, learning_net, self.replay, self._replay_lock,
-                                     mirror, self.device)
+            self._learner = Learner(config, learning_net, self.replay, self._replay_lock,
+                                    mirror, self.device, update_numerics)
             self._schedule = _ThreadSchedule(self._learner, self.online, self._acting_lock,
                                              config.torch_threads)
         elif self.learner_mode == 'sync':
-            self._learner = _Learner(config, self.online, self.replay, self._replay_lock,
-                                     mirror, self.device)
+            self._learner = Learner(config, self.online, self.replay, self._replay_lock,
+                                    mirror, self.device, update_numerics)
             self._schedule = _SyncSchedule(self._learner)
         self.steps = 0
         self.episodes = 0
@@ -667,8 +577,8 @@ class DqnAgent:
     def q_values(self, state: np.ndarray) -> np.ndarray:
         """Return the acting network's Q-values of one stacked state."""
         tensor = torch.from_numpy(np.ascontiguousarray(state))[None].to(self.device)
-        with self._acting_lock, torch.no_grad():
-            return self.online(tensor)[0].cpu().numpy()
+        with self._acting_lock, torch.no_grad(), self.online.numerics.autocast(self.device):
+            return self.online(tensor)[0].float().cpu().numpy()
 
     def begin_episode(self, frame: np.ndarray) -> int:
         """Start an episode with its first frame; return the first action."""

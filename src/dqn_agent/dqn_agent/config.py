@@ -35,6 +35,8 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import math
 from typing import Any
 
+from .numerics import ALL_NAMES
+
 
 class ConfigError(ValueError):
     """A hyperparameter has a wrong type or a value out of its range."""
@@ -54,6 +56,9 @@ ACTION_SET_NAMES = ('paper', 'wide')
 REWARD_NAMES = ('paper', 'corrected', 'precision')
 LEARNERS = ('sync', 'thread', 'process')
 CPU_AFFINITIES = ('auto', 'none')
+NUMERICS_SETTINGS = ('auto', 'measure') + ALL_NAMES
+# Parameters of older runs that no longer exist; a resumed run ignores them.
+RETIRED_PARAMETERS = ('bf16_autocast',)  # the numerics are timed, not read off a flag
 
 
 @dataclass
@@ -116,6 +121,16 @@ class DqnConfig:
         "Track specs trained on in turn, one per episode ('default', a built-in name, "
         "'seed:N', a YAML path, each optionally prefixed 'reversed:')")
     checkpoint_interval: int = _param(10_000, 'Steps between checkpoints (last.pt)', 1, 10**9)
+    eval_interval: int = _param(10_000, 'Steps between held-out evaluations: the greedy policy '
+                                        'drives one lap of each eval_tracks track in a child '
+                                        'process while training goes on (eval.csv; best.pt '
+                                        'is the best evaluation); 0 = none', 0, 10**9)
+    eval_tracks: list[str] = _param(
+        ['seed:901', 'reversed:seed:902', 'seed:903'],
+        'Tracks of the held-out evaluation, never trained on (and not the seed:1001..1003 of '
+        'the report, so what selects best.pt is not what reports it)')
+    eval_max_steps: int = _param(3_000, 'Step budget of one held-out lap (a lap of a '
+                                        'procedural track takes 450-700 steps)', 10, 10**6)
     save_replay: bool = _param(False, 'Store the replay memory in checkpoints (large: '
                                       'replay_capacity x 7 kB)')
     torch_threads: int = _param(1, 'torch intra-op threads (1: leaves the other core to '
@@ -130,10 +145,11 @@ class DqnConfig:
                                        '(with the nodes it starts) on the others, where there '
                                        'are more CPUs than torch_threads; none = the OS '
                                        'places them', choices=CPU_AFFINITIES)
-    bf16_autocast: bool = _param(True, 'Run updates under bfloat16 autocast where the CPU '
-                                       'computes bf16 natively (AVX512-BF16 / AMX; measured '
-                                       '13 ms instead of 23 ms per update here); elsewhere '
-                                       'updates stay fp32')
+    numerics: str = _param('auto', 'How the Q-network computes (dtype/layout/first layer, '
+                                   'see dqn_agent.numerics): auto = the fastest of the '
+                                   'candidates timed on this machine (cached per CPU and '
+                                   'torch version), measure = time them again now, or one '
+                                   'candidate forced', choices=NUMERICS_SETTINGS)
 
     def validate(self) -> 'DqnConfig':
         """Raise ConfigError when a value has a wrong type or is out of range."""
@@ -149,6 +165,9 @@ class DqnConfig:
                 raise ConfigError(f'{spec.name}={value!r} is not one of {", ".join(choices)}')
         if not self.train_tracks or not all(self.train_tracks):
             raise ConfigError('train_tracks needs at least one non-empty track spec')
+        if self.eval_interval and (not self.eval_tracks or not all(self.eval_tracks)):
+            raise ConfigError('eval_tracks needs at least one non-empty track spec (or set '
+                              'eval_interval to 0)')
         return self
 
     def to_ros_parameters(self) -> dict[str, Any]:

@@ -37,6 +37,9 @@ PARAMETERS = {
     'checkpoint': ('', 'Checkpoint (.pt) whose greedy policy drives', None),
     'device': ('cpu', "torch device of the network ('cpu', 'cuda')", None),
     'torch_threads': (1, 'torch intra-op threads', (1, 64)),
+    'numerics': ('auto', 'How the network computes: auto = the fastest timed on this machine '
+                         '(cached), measure = time again, or a dqn_agent.numerics name such '
+                         "as 'fp32/contiguous/direct'", None),
     'episode_gap_s': (1.0, 'A frame this much later than the previous one (or earlier) '
                            'starts a new episode', (0.0, 3600.0)),
     'start_graph': (True, 'Start fwmr_sim and line_camera as child processes (false: drive '
@@ -60,9 +63,11 @@ class DqnDriveNode(Node):
                 torch.empty(0, device=values['device'])
             except (RuntimeError, ValueError) as error:
                 raise ValueError(f'device {values["device"]!r} is not usable: {error}') from None
-            self.policy = GreedyPolicy.from_checkpoint(values['checkpoint'], values['device'])
+            self.policy = GreedyPolicy.from_checkpoint(values['checkpoint'], values['device'],
+                                                       values['numerics'])
             self.get_logger().info(f'driving with {values["checkpoint"]} (actions '
-                                   f'{", ".join(self.policy.names)})')
+                                   f'{", ".join(self.policy.names)}; numerics '
+                                   f'{self.policy.network.numerics.name})')
         self._episode_gap_ns = int(values['episode_gap_s'] * 1e9)
         self._last_stamp_ns: int | None = None
         self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)

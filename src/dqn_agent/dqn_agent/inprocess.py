@@ -49,7 +49,10 @@ def format_progress(session: TrainingSession) -> str:
             f'eps {progress.epsilon:.2f}  avg reward {progress.mean_reward:.1f}  '
             f'{progress.steps_per_s:.0f} steps/s  {eta}  loss {progress.loss:.3g}  '
             f'forward {health.forward_share:.0%}  progress {health.progress_m:.1f} m/episode')
-    return line + (f'  ! {health.warning}' if health.warning else '')
+    if progress.evaluation:
+        line += f'  {progress.evaluation}'
+    return '\n'.join([*session.take_notices(), line]
+                     + ([f'  ! {health.warning}'] if health.warning else []))
 
 
 def train_in_process(config: DqnConfig, run_dir: str | Path, resume: bool = False,

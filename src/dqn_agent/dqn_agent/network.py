@@ -4,8 +4,22 @@ import torch
 from torch import nn
 from torch.nn import functional
 
+from .numerics import BASELINE, Numerics
+
 # Frames are uint8 levels; the network sees them scaled to [0, 1].
 INPUT_SCALE = 1.0 / 255.0
+# The first convolution: kernel 8, stride 4. Its kernel is two strides wide, so it is the
+# same sum as a 2x2 convolution over 4x4 blocks of pixels moved into channels.
+FIRST_KERNEL = 8
+FIRST_STRIDE = 4
+
+
+def space_to_depth(states: torch.Tensor, block: int) -> torch.Tensor:
+    """Move each ``block`` x ``block`` patch of ``(N, C, H, W)`` into channels (C*block^2)."""
+    batch, channels, height, width = states.shape
+    patches = states.reshape(batch, channels, height // block, block, width // block, block)
+    return patches.permute(0, 1, 3, 5, 2, 4).reshape(
+        batch, channels * block * block, height // block, width // block)
 
 
 class QNetwork(nn.Module):
@@ -16,6 +30,12 @@ class QNetwork(nn.Module):
     each with ReLU, a dense layer of 128 ReLU units and a linear output per action. The
     input is the raw uint8 state; the scaling to [0, 1] happens inside ``forward`` so the
     replay memory and every caller can keep frames as uint8.
+
+    How it computes (not what) is ``numerics`` (see ``dqn_agent.numerics``, set with
+    ``set_numerics``): the activations' memory layout, and whether the first convolution runs
+    as written or as the same sum over space-to-depth blocks. ``forward`` applies the first
+    convolution itself, with the 1/255 scaling folded into its weights, so forward hooks on
+    ``features[0]`` do not fire; the parameters and the state dict are the same either way.
     """
 
     def __init__(self, in_channels: int, n_actions: int, size: int = 84) -> None:
@@ -24,7 +44,7 @@ class QNetwork(nn.Module):
         self.n_actions = n_actions
         self.size = size
         self.features = nn.Sequential(
-            nn.Conv2d(in_channels, 32, kernel_size=8, stride=4),
+            nn.Conv2d(in_channels, 32, kernel_size=FIRST_KERNEL, stride=FIRST_STRIDE),
             nn.ReLU(),
             nn.Conv2d(32, 64, kernel_size=4, stride=2),
             nn.ReLU(),
@@ -39,9 +59,16 @@ class QNetwork(nn.Module):
             nn.ReLU(),
             nn.Linear(128, n_actions),
         )
-        # oneDNN's convolutions run faster on channels-last activations (measured: a batch-32
-        # update 13 ms instead of 17 ms in bf16, acting 0.37 ms instead of 0.45 ms).
-        self.to(memory_format=torch.channels_last)
+        # The pixels the first convolution reads: its last window may stop short of the edge.
+        first_out = (size - FIRST_KERNEL) // FIRST_STRIDE + 1
+        self._first_span = FIRST_STRIDE * (first_out - 1) + FIRST_KERNEL
+        self.numerics = BASELINE
+        self.set_numerics(BASELINE)
+
+    def set_numerics(self, numerics: Numerics) -> 'QNetwork':
+        """Compute with ``numerics`` from now on (parameters keep their values); return self."""
+        self.numerics = numerics
+        return self.to(memory_format=numerics.torch_memory_format)
 
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         """Return Q-values ``(batch, n_actions)`` for uint8 states ``(batch, C, H, W)``."""
@@ -52,8 +79,18 @@ class QNetwork(nn.Module):
         dtype = (torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device)
                  else torch.float32)
         first, *rest = self.features
-        features = functional.conv2d(states.to(dtype), first.weight * INPUT_SCALE, first.bias,
-                                     first.stride)
+        weight = first.weight * INPUT_SCALE
+        if self.numerics.first_layer == 'space_to_depth':
+            # oneDNN's weight gradient of a one-channel 8x8/4 convolution is slow (9 of an
+            # update's 35 ms on AVX2, against 2 ms for the 2x2 convolution over blocks).
+            span = self._first_span
+            states = space_to_depth(states[..., :span, :span], FIRST_STRIDE)
+            weight = space_to_depth(weight, FIRST_STRIDE)
+            stride = 1
+        else:
+            stride = FIRST_STRIDE
+        states = states.to(dtype, memory_format=self.numerics.torch_memory_format)
+        features = functional.conv2d(states, weight, first.bias, stride)
         for layer in rest:
             features = layer(features)
         return self.head(features)

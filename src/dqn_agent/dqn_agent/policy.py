@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .calibration import AUTO, choose_acting_numerics
 from .checkpoint import CheckpointError, load_checkpoint
 from .network import QNetwork
 from .replay import FrameStack
@@ -29,8 +30,14 @@ class GreedyPolicy:
         self._started = False
 
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike, device: str = 'cpu') -> 'GreedyPolicy':
-        """Load the acting network of a checkpoint (raises CheckpointError)."""
+    def from_checkpoint(cls, path: str | os.PathLike, device: str = 'cpu',
+                        numerics: str = AUTO) -> 'GreedyPolicy':
+        """
+        Load the acting network of a checkpoint (raises CheckpointError).
+
+        ``numerics`` is the setting of ``dqn_agent.calibration``: by default the acting
+        numerics timed fastest on this machine.
+        """
         payload = load_checkpoint(path)
         network_info = payload['network']
         network = QNetwork(int(network_info['in_channels']), int(network_info['n_actions']),
@@ -43,7 +50,9 @@ class GreedyPolicy:
         except (KeyError, TypeError, ValueError, RuntimeError) as error:
             raise CheckpointError(f'checkpoint {path} has unusable weights or actions: '
                                   f'{error}') from None
-        return cls(network.to(device), commands, names)
+        choice = choose_acting_numerics(numerics, network.in_channels, network.n_actions,
+                                        torch.device(device))
+        return cls(network.to(device).set_numerics(choice.numerics), commands, names)
 
     def reset(self) -> None:
         """Forget the frames of the previous episode."""
@@ -56,7 +65,7 @@ class GreedyPolicy:
         self._started = True
         parameter = next(self.network.parameters())
         tensor = torch.from_numpy(stack)[None].to(parameter.device)
-        with torch.no_grad():
+        with torch.no_grad(), self.network.numerics.autocast(parameter.device):
             return int(self.network(tensor)[0].argmax())
 
     def command(self, state: np.ndarray) -> tuple[float, float]:

@@ -357,7 +357,10 @@ class ProgressBar:
                 f'ep {progress.episodes} | eps {progress.epsilon:.2f} | '
                 f'avg R {progress.mean_reward:7.2f} | {progress.steps_per_s:5.1f} steps/s | '
                 f'ETA {eta} | fwd {health.forward_share:.0%} | '
-                f'progress {health.progress_m:.1f} m')
+                f'progress {health.progress_m:.1f} m'
+                + (f' | {progress.evaluation}' if progress.evaluation else ''))
+        for notice in session.take_notices():
+            self.message(notice)
         if self._live:
             width = 28
             filled = int(share * width)
@@ -467,6 +470,8 @@ def main(args=None) -> int:
         state = f'resumed at step {session.steps}' if resume else 'new run'
         bar.message(f'run directory: {run_dir} ({state}); '
                     f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
+        for choice in session.agent.numerics.values():
+            bar.message(f'numerics of the {choice.summary()}')
         if not options.attach:
             children = graph_children(config, run_dir, options.record, not options.no_monitor)
             supervisor = GraphSupervisor(children, run_dir / 'logs')

@@ -16,11 +16,16 @@ paper's Figure 9), ``forward_share`` (share of actions that drive forward), ``pr
 ``laps`` (ground truth at the episode's end, empty without ground truth), ``terminated``,
 ``truncated`` (both 0 for an episode cut off by the caller), ``epsilon``, ``loss`` (last
 update) and ``wall_time_s`` (training time so far, carried over on resume).
+
+Every ``eval_interval`` steps a held-out evaluation (``dqn_agent.held_out``) drives a snapshot
+of the policy one lap of each ``eval_tracks`` track in a child process; its rows go to
+``eval.csv`` (``held_out.EVAL_CSV_COLUMNS``) and the best evaluation's snapshot is ``best.pt``.
 """
 
 from collections import deque
 import csv
 from dataclasses import dataclass
+import json
 import math
 import os
 from pathlib import Path
@@ -33,7 +38,8 @@ import numpy as np
 from .agent import DqnAgent
 from .checkpoint import (check_compatible, CheckpointError, load_checkpoint,
                          remove_stale_temporaries, save_checkpoint)
-from .config import ConfigError, DqnConfig
+from .config import ConfigError, DqnConfig, RETIRED_PARAMETERS
+from .held_out import EVAL_CSV_COLUMNS, EvaluationRound, HeldOutEvaluator
 from .reward import EpisodeRules
 
 CSV_COLUMNS = ('episode', 'total_steps', 'n_step', 'reward', 'average_reward', 'forward_share',
@@ -42,9 +48,15 @@ AVERAGE_WINDOW = 100
 HEALTH_WINDOW = 20
 LAST_CHECKPOINT = 'last.pt'
 BEST_CHECKPOINT = 'best.pt'
+# How this run's networks compute and the timings that chose it (dqn_agent.calibration).
+NUMERICS_FILE = 'numerics.json'
 # Fields that may differ between a run and its resumption: they do not change what is learned.
 RESUME_OVERRIDABLE = ('total_steps', 'checkpoint_interval', 'save_replay', 'torch_threads',
-                      'learner', 'bf16_autocast')
+                      'learner', 'numerics', 'eval_interval', 'eval_tracks', 'eval_max_steps')
+EVAL_DIR = 'eval'
+EVAL_CSV = 'eval.csv'
+# At the last step, how long the session waits for the evaluation still running.
+FINAL_EVALUATION_TIMEOUT_S = 600.0
 
 
 class TrainingError(RuntimeError):
@@ -84,6 +96,7 @@ class Progress:
     steps_per_s: float
     eta_s: float
     loss: float
+    evaluation: str = ''
 
 
 @dataclass(frozen=True)
@@ -111,8 +124,10 @@ class _Episode:
 def load_run_config(run_dir: str | os.PathLike) -> DqnConfig:
     """Return the config a run directory's last checkpoint was trained with."""
     path = Path(run_dir) / LAST_CHECKPOINT
+    saved = load_checkpoint(path)['config']
     try:
-        return DqnConfig.from_ros_parameters(load_checkpoint(path)['config'])
+        return DqnConfig.from_ros_parameters(
+            {name: value for name, value in saved.items() if name not in RETIRED_PARAMETERS})
     except ConfigError as error:
         raise CheckpointError(f'checkpoint {path} holds an unusable config: {error}') from None
 
@@ -154,11 +169,19 @@ class TrainingSession:
         for checkpoint in (last, self.run_dir / BEST_CHECKPOINT):
             remove_stale_temporaries(checkpoint)
         self.agent = DqnAgent(config, len(self.actions), device=device)
+        (self.run_dir / NUMERICS_FILE).write_text(json.dumps(
+            {role: choice.to_dict() for role, choice in self.agent.numerics.items()},
+            indent=1) + '\n')
         self.episodes = 0
         self._rewards: deque[float] = deque(maxlen=AVERAGE_WINDOW)
         self._recent: deque[tuple[float, float, float]] = deque(maxlen=HEALTH_WINDOW)
         self._best_average = -math.inf
         self._wall_offset = 0.0
+        self._evaluations = 0
+        self._best_score: tuple[float, float] | None = None
+        self.first_all_lapped: tuple[int, float] | None = None
+        self.last_evaluation: EvaluationRound | None = None
+        self._notices: list[str] = []
         if resume:
             try:
                 self._restore(last)
@@ -172,8 +195,19 @@ class TrainingSession:
         self._last_action = -1
         self._next_checkpoint = config.checkpoint_interval * (
             self.steps // config.checkpoint_interval + 1)
+        self._evaluator = None
+        if config.eval_interval:
+            self._evaluator = HeldOutEvaluator(self.run_dir / EVAL_DIR, config.eval_tracks,
+                                               config.eval_max_steps)
+            self._evaluator.directory.mkdir(exist_ok=True)
+            self._next_evaluation = config.eval_interval * (
+                self.steps // config.eval_interval + 1)
+        self._eval_csv_path = self.run_dir / EVAL_CSV
         self._csv_path = self.run_dir / 'episodes.csv'
-        self._prepare_csv()
+        _keep_rows(self._csv_path, CSV_COLUMNS, lambda row: int(row['episode']) < self.episodes)
+        if self._evaluator is not None:
+            _keep_rows(self._eval_csv_path, EVAL_CSV_COLUMNS,
+                       lambda row: int(row['evaluation']) < self._evaluations)
         self._writer = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -227,6 +261,12 @@ class TrainingSession:
         if self.steps >= self._next_checkpoint:
             self._next_checkpoint += self.config.checkpoint_interval
             self.save()
+        if self._evaluator is not None:
+            if self.steps >= self._next_evaluation:
+                self._next_evaluation += self.config.eval_interval
+                self._start_evaluation()
+            if self.done:
+                self._collect_evaluation(FINAL_EVALUATION_TIMEOUT_S)
         if action is None:
             self._finish_episode(outcome.terminated, outcome.truncated)
             return Decision(-1, 0.0, 0.0, True, outcome.reason)
@@ -271,6 +311,7 @@ class TrainingSession:
             'wall_time_s': self.wall_time_s,
         }
         self.episodes += 1
+        self._collect_evaluation()
         with self._csv_path.open('a', newline='') as handle:
             csv.writer(handle).writerow([_csv_value(row[column]) for column in CSV_COLUMNS])
         if self._writer is not None:
@@ -302,7 +343,67 @@ class TrainingSession:
         remaining = max(self.config.total_steps - self.steps, 0)
         eta = remaining / rate if rate > 0 else math.inf
         return Progress(self.steps, self.config.total_steps, self.episodes, self.agent.epsilon,
-                        self.average_reward, rate, eta, self.agent.stats.last_loss)
+                        self.average_reward, rate, eta, self.agent.stats.last_loss,
+                        self.last_evaluation.summary() if self.last_evaluation else '')
+
+    def take_notices(self) -> list[str]:
+        """Return (and forget) the lines the session has for the user: evaluation results."""
+        notices, self._notices = self._notices, []
+        return notices
+
+    def _start_evaluation(self) -> None:
+        """Snapshot the acting network and evaluate it, unless an evaluation still runs."""
+        if self._evaluator.busy:
+            self._notices.append(f'held-out evaluation at step {self.steps:,} skipped: the '
+                                 'one before is still running (raise eval_interval)')
+            return
+        snapshot = save_checkpoint(self._evaluator.directory / f'step_{self.steps}.pt',
+                                   self._payload())
+        self._evaluator.start(self._evaluations, self.steps, self.wall_time_s, snapshot)
+        self._evaluations += 1
+
+    def _collect_evaluation(self, timeout_s: float = 0.0) -> None:
+        """Log a finished evaluation; keep its snapshot as best.pt when it ranks first."""
+        if self._evaluator is None:
+            return
+        try:
+            finished = self._evaluator.poll(timeout_s)
+        except RuntimeError as error:
+            self._notices.append(f'warning: {error}')
+            return
+        if finished is None:
+            return
+        result, snapshot = finished
+        self.last_evaluation = result
+        with self._eval_csv_path.open('a', newline='') as handle:
+            writer = csv.writer(handle)
+            for outcome in result.outcomes:
+                row = {'evaluation': result.evaluation, 'total_steps': result.total_steps,
+                       'wall_time_s': result.wall_time_s, **vars(outcome)}
+                writer.writerow([_csv_value(row[column]) for column in EVAL_CSV_COLUMNS])
+        if self._writer is not None:
+            self._writer.add_scalar('eval/lapped_share', result.lapped / len(result.outcomes),
+                                    result.total_steps)
+            if math.isfinite(result.rmse_px):
+                self._writer.add_scalar('eval/rmse_px', result.rmse_px, result.total_steps)
+            for outcome in result.outcomes:
+                for name in ('laps', 'progress_m', 'rmse_px'):
+                    value = float(getattr(outcome, name))
+                    if math.isfinite(value):
+                        self._writer.add_scalar(f'eval/{outcome.track}/{name}', value,
+                                                result.total_steps)
+        notice = result.summary()
+        if self._best_score is None or result.score > self._best_score:
+            self._best_score = result.score
+            os.replace(snapshot, self.run_dir / BEST_CHECKPOINT)
+            notice += ' (best so far: best.pt)'
+        else:
+            snapshot.unlink()
+        if result.all_lapped and self.first_all_lapped is None:
+            self.first_all_lapped = (result.total_steps, result.wall_time_s)
+            notice += (f'; first evaluation with every held-out track lapped: step '
+                       f'{result.total_steps:,}, {result.wall_time_s / 60:.1f} min of training')
+        self._notices.append(notice)
 
     @property
     def health(self) -> Health:
@@ -325,8 +426,24 @@ class TrainingSession:
         return Health(len(self._recent), forward_share, mean_progress, mean_laps, warning)
 
     def save(self) -> Path:
-        """Write ``last.pt`` atomically (and ``best.pt`` on a new best average reward)."""
-        payload = {
+        """
+        Write ``last.pt`` atomically.
+
+        ``best.pt`` is the best held-out evaluation's snapshot, or, without evaluations
+        (``eval_interval`` 0), the checkpoint of the best 100-episode average reward.
+        """
+        payload = self._payload()
+        path = save_checkpoint(self.run_dir / LAST_CHECKPOINT, payload)
+        if (self._evaluator is None and len(self._rewards) >= HEALTH_WINDOW
+                and self.average_reward > self._best_average):
+            self._best_average = self.average_reward
+            payload['session']['best_average'] = self._best_average
+            save_checkpoint(self.run_dir / BEST_CHECKPOINT, payload)
+        return path
+
+    def _payload(self) -> dict:
+        """Return a checkpoint of the session as it is now."""
+        return {
             'config': self.config.to_ros_parameters(),
             'actions': [[action.name, action.linear_x, action.angular_z]
                         for action in self.actions],
@@ -339,14 +456,14 @@ class TrainingSession:
                 'recent': [list(item) for item in self._recent],
                 'best_average': self._best_average,
                 'wall_time_s': self.wall_time_s,
+                'evaluation': {
+                    'count': self._evaluations,
+                    'best_score': None if self._best_score is None else list(self._best_score),
+                    'first_all_lapped': (None if self.first_all_lapped is None
+                                         else list(self.first_all_lapped)),
+                },
             },
         }
-        path = save_checkpoint(self.run_dir / LAST_CHECKPOINT, payload)
-        if len(self._rewards) >= HEALTH_WINDOW and self.average_reward > self._best_average:
-            self._best_average = self.average_reward
-            payload['session']['best_average'] = self._best_average
-            save_checkpoint(self.run_dir / BEST_CHECKPOINT, payload)
-        return path
 
     def _restore(self, path: Path) -> None:
         payload = load_checkpoint(path)
@@ -369,25 +486,42 @@ class TrainingSession:
             self._recent.extend(tuple(item) for item in session['recent'])
             self._best_average = float(session['best_average'])
             self._wall_offset = float(session['wall_time_s'])
+            evaluation = session.get('evaluation', {})
+            # An evaluation still running at the checkpoint is lost with its process.
+            self._evaluations = int(evaluation.get('count', 0))
+            if evaluation.get('best_score') is not None:
+                self._best_score = tuple(float(value) for value in evaluation['best_score'])
+            if evaluation.get('first_all_lapped') is not None:
+                steps, wall_time = evaluation['first_all_lapped']
+                self.first_all_lapped = (int(steps), float(wall_time))
         except (KeyError, TypeError, ValueError, RuntimeError) as error:
             raise CheckpointError(f'checkpoint {path} cannot be resumed: {error}') from None
 
-    def _prepare_csv(self) -> None:
-        """Write the header, or on resume drop rows logged after the checkpoint."""
-        rows: list[list[str]] = []
-        if self._csv_path.exists() and self.episodes > 0:
-            with self._csv_path.open(newline='') as handle:
-                rows = list(csv.reader(handle))[1:self.episodes + 1]
-        with self._csv_path.open('w', newline='') as handle:
-            writer = csv.writer(handle)
-            writer.writerow(CSV_COLUMNS)
-            writer.writerows(rows)
-
     def close(self) -> None:
-        """Stop the agent's learner and flush the logs (does not save: call ``save()``)."""
+        """Stop the learner and a running evaluation, flush the logs (``save()`` saves)."""
+        if self._evaluator is not None:
+            self._evaluator.close()
         self.agent.close()
         if self._writer is not None:
             self._writer.close()
+
+
+def _keep_rows(path: Path, columns: tuple[str, ...], keep: Callable[[dict], bool]) -> None:
+    """Write the header of ``path`` and keep its rows that ``keep`` accepts (resume)."""
+    def kept(row: dict) -> bool:
+        try:
+            return keep(row)
+        except (KeyError, TypeError, ValueError):  # a row cut off by a crash
+            return False
+
+    rows = []
+    if path.exists():
+        with path.open(newline='') as handle:
+            rows = [row for row in csv.DictReader(handle) if kept(row)]
+    with path.open('w', newline='') as handle:
+        writer = csv.DictWriter(handle, columns, extrasaction='ignore')
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def _csv_value(value: float | int) -> str:

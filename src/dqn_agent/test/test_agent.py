@@ -8,6 +8,7 @@ import threading
 from dqn_agent.agent import DqnAgent, LearnerError, linear_epsilon, mirror_map_of
 from dqn_agent.config import DqnConfig
 from dqn_agent.cpu_placement import process_cpus, thread_cpu_sets
+from dqn_agent.numerics import BASELINE
 import numpy as np
 import pytest
 import torch
@@ -96,7 +97,7 @@ def test_updates_move_q_toward_a_fixed_target(loss):
 def test_first_update_uses_the_documented_target(double_dqn):
     # fp32 like the reference below: the formula is under test, not bfloat16's rounding.
     config = small_config(double_dqn=double_dqn, loss='mse_half', n_step=2, gamma=0.9,
-                          learning_starts=10**6, batch_size=32, bf16_autocast=False)
+                          learning_starts=10**6, batch_size=32, numerics=BASELINE.name)
     with DqnAgent(config, 3) as agent:
         run(agent, ToyTask(5), 300)
         learner = agent._learner
