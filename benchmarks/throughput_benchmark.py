@@ -24,7 +24,8 @@ environment step over the same stretch (from ``/proc``, sampled as episodes end)
 
 A virtual machine's speed can change under a round (its host's other guests), so every run
 also shows how fast the machine was: ``probe ms``, the CPU time of one batch-32 forward and
-backward pass of the Q-network just before the run (the same on every run when the machine
+backward pass of the Q-network (in the numerics the runs chose, printed first with the CPU)
+just before the run (the same on every run when the machine
 holds its speed), and ``steal %``, the share of CPU time the hypervisor gave to others during
 the run (``/proc/stat``).
 
@@ -41,10 +42,11 @@ import sys
 import tempfile
 import time
 
-from dqn_agent.agent import bf16_supported
+from dqn_agent.calibration import choose_update_numerics
 from dqn_agent.config import preset
 from dqn_agent.inprocess import parse_assignment, train_in_process
 from dqn_agent.network import QNetwork
+from dqn_agent.numerics import describe_cpu, Numerics
 from line_camera.node_runner import prepare_process
 from line_camera.testing import child_processes, isolate_ros_graph, NodeProcess
 import torch
@@ -118,14 +120,14 @@ def run_graph(run_dir: Path, overrides: dict, learning_starts: int,
     return learning_rate_of(run_dir, learning_starts), cpu_ms
 
 
-def probe_ms(bf16: bool) -> float:
+def probe_ms(numerics: Numerics) -> float:
     """Return the CPU ms of one batch-32 forward and backward pass of the Q-network."""
     torch.set_num_threads(1)
-    net = QNetwork(1, 3)
+    net = QNetwork(1, 3).set_numerics(numerics)
     states = torch.randint(0, 256, (32, 1, 84, 84), dtype=torch.uint8)
 
     def one_pass() -> None:
-        with torch.autocast('cpu', dtype=torch.bfloat16, enabled=bf16):
+        with numerics.autocast(torch.device('cpu')):
             loss = net(states).float().square().mean()
         loss.backward()
 
@@ -157,18 +159,18 @@ IN_PROCESS = {'process': ('no ROS, learner process', 'process'),
               'serial': ('one process, serial (no ROS)', 'sync')}
 
 
-def run_round(work: Path, trainers: list, overrides: dict, learning_starts: int) -> list:
+def run_round(work: Path, trainers: list, overrides: dict, learning_starts: int,
+              numerics: Numerics) -> list:
     """
     Run ``trainers`` in order.
 
     Return ``[(name, label, rate tuple, CPU ms by process, (probe ms, steal %))]``.
     """
     one_process = {key: value for key, value in overrides.items() if key != 'learner'}
-    bf16 = preset('default', **one_process).bf16_autocast and bf16_supported(torch.device('cpu'))
     results = []
     for index, name in enumerate(trainers):
         run_dir = work / f'{index}-{name}'
-        probe = probe_ms(bf16)
+        probe = probe_ms(numerics)
         before = cpu_times()
         if name in GRAPHS:
             label, with_monitor = GRAPHS[name]
@@ -222,12 +224,19 @@ def main(argv=None) -> int:
     prepare_process()
 
     print(f'settings: {", ".join(f"{key}={value}" for key, value in sorted(overrides.items()))}')
+    print(f'cpu: {describe_cpu()}')
+    # The choice every run makes (cached by the first): the probe computes the same way.
+    config = preset('default', **{key: value for key, value in overrides.items()
+                                  if key != 'learner'})
+    torch.set_num_threads(config.torch_threads)
+    numerics = choose_update_numerics(config.numerics, config, 3, torch.device('cpu'))
+    print(f'numerics of the {numerics.summary()}')
     for round_index in range(args.repeat):
         print(f'{"trainer (round " + str(round_index + 1) + ")":<48} {"steps/s":>8} '
               f'{"steps":>7} {"seconds":>8} {"probe ms":>9} {"steal %":>7}')
         try:
             results = run_round(work / f'round{round_index}', trainers, overrides,
-                                args.warmup)
+                                args.warmup, numerics.numerics)
         except RuntimeError as error:
             print(error, file=sys.stderr)
             return 1
