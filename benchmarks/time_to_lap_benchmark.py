@@ -6,9 +6,9 @@ Trains the ``default`` preset in one process (``dqn_agent.inprocess``, learner p
 the graph) once per seed, with the held-out evaluation of ``train`` (``eval_interval``,
 ``eval_tracks``), and reads each run's ``eval.csv``. Prints per seed and as the median over
 the seeds: the first evaluation at which every held-out track was lapped, in environment steps
-and minutes of training, and the first at which it also tracked the line at least as closely
-as the image-moment baseline (VNS, 20 px dead band, mean RMSE over the same tracks, measured
-here first).
+and minutes of training; the first at which it also tracked the line at least as closely as
+the image-moment baseline (VNS, 20 px dead band, mean RMSE over the same tracks, measured here
+first); and the first from which every later evaluation did so too.
 
     python benchmarks/time_to_lap_benchmark.py --seeds 0,1,2 --steps 60000
     python benchmarks/time_to_lap_benchmark.py --seeds 0 --steps 20000 --set eval_interval=2000
@@ -50,12 +50,22 @@ def evaluations(run_dir: Path) -> list[tuple[int, float, int, int, float]]:
     return result
 
 
-def first(rounds: list, bar_rmse: float | None = None) -> tuple[int, float] | None:
-    """Return (steps, minutes) of the first evaluation lapping every track (and at the bar)."""
+def first(rounds: list, bar_rmse: float = float('inf'),
+          sustained: bool = False) -> tuple[int, float] | None:
+    """
+    Return (steps, minutes) of the first evaluation lapping every track at the RMSE bar.
+
+    ``sustained``: the first such evaluation that every later one matches too.
+    """
+    found = None
     for steps, minutes, lapped, tracks, rmse in rounds:
-        if lapped == tracks and (bar_rmse is None or rmse <= bar_rmse):
-            return steps, minutes
-    return None
+        if lapped == tracks and rmse <= bar_rmse:
+            found = found or (steps, minutes)
+            if not sustained:
+                return found
+        else:
+            found = None
+    return found
 
 
 def show(label: str, found: list) -> None:
@@ -101,6 +111,8 @@ def main(argv=None) -> int:
     show('every held-out track lapped', [first(rounds) for rounds in all_rounds])
     show(f'lapped and mean RMSE <= VNS ({bar:.1f} px)',
          [first(rounds, bar) for rounds in all_rounds])
+    show('lapped at the VNS bar in that and every later evaluation',
+         [first(rounds, bar, sustained=True) for rounds in all_rounds])
     return 0
 
 

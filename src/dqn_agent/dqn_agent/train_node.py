@@ -29,7 +29,7 @@ from fwmr_sim.track import track_spec_file
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import image_to_mono, ImageConversionError
 from line_camera.line_camera_node import ThrottledErrorLog
-from line_camera.node_runner import end_node, make_executor, prepare_process
+from line_camera.node_runner import end_node, make_executor, parameter_help, prepare_process
 from line_camera.parameters import declare_parameters
 from line_camera.perception import LineMeasurement
 from rcl_interfaces.srv import SetParameters
@@ -90,6 +90,12 @@ class _GroundTruth:
         self.laps = msg.point.z
 
 
+def hyperparameter_table(preset_name: str) -> dict:
+    """Return the DQN hyperparameters as a parameter table, with the preset's defaults."""
+    base = preset(preset_name)
+    return {name: (getattr(base, name), *describe(name)) for name in parameter_names()}
+
+
 def measurement_from_msg(msg: PointStamped) -> LineMeasurement:
     """Turn a ``/line_error`` message back into a LineMeasurement (see ARCHITECTURE.md)."""
     seen = msg.point.z > 0.5 and math.isfinite(msg.point.x)
@@ -104,9 +110,8 @@ class DqnTrainNode(Node):
     def __init__(self, session: Optional[TrainingSession] = None, config_preset: str = 'default',
                  **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        base = preset(config_preset)
-        table = {name: (getattr(base, name), *describe(name)) for name in parameter_names()}
-        self.config = DqnConfig.from_ros_parameters(declare_parameters(self, table))
+        self.config = DqnConfig.from_ros_parameters(
+            declare_parameters(self, hyperparameter_table(config_preset)))
         self.settings = declare_parameters(self, NODE_PARAMETERS)
         self.session = session
         self._frames: dict = {}
@@ -279,7 +284,9 @@ def _parse_arguments(argv) -> argparse.Namespace:
         prog='ros2 run dqn_agent train',
         description='Train the DQN line follower online through the ROS 2 graph. '
                     'Hyperparameters are ROS parameters: --ros-args -p name:=value or '
-                    '--params-file FILE (defaults: share/dqn_agent/config/train.yaml).')
+                    '--params-file FILE (defaults: share/dqn_agent/config/train.yaml).',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=parameter_help({**hyperparameter_table('default'), **NODE_PARAMETERS}))
     parser.add_argument('--run-dir', type=Path,
                         help='where logs and checkpoints go (default: runs/<date-time>)')
     parser.add_argument('--resume', nargs='?', const='latest', metavar='RUN_DIR',

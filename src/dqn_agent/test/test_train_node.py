@@ -3,9 +3,9 @@
 from pathlib import Path
 import signal
 
-from dqn_agent.config import DqnConfig
+from dqn_agent.config import DqnConfig, parameter_names
 from dqn_agent.train_node import (_failure, _parse_arguments, _signal_stop, ERROR_LOG,
-                                  graph_children)
+                                  graph_children, main, NODE_PARAMETERS)
 import pytest
 
 
@@ -42,3 +42,13 @@ def test_sighup_ends_with_exit_code_129_the_other_signals_with_0():
     assert _signal_stop(signal.SIGHUP) == ('stopped by SIGHUP (the terminal or session '
                                            'closed)', 129)
     assert _signal_stop(signal.SIGTERM) == ('stopped by SIGTERM', 0)
+
+
+def test_help_lists_every_hyperparameter_and_node_parameter(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(['train', '--help'])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for name in [*parameter_names(), *NODE_PARAMETERS]:
+        assert f'\n  {name} = ' in text, name
+    assert "\n  numerics = 'auto': " in text

@@ -91,14 +91,19 @@ class _StopRequest:
         self.signal = signum
 
 
-def usage(name: str, summary: str, parameters: ParameterTable) -> str:
-    """Return the ``--help`` text of an executable: what it does and its parameters."""
-    lines = [f'usage: {name} [--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
-             summary, '', 'parameters (default; description):']
+def parameter_help(parameters: ParameterTable) -> str:
+    """Return the parameters block of a ``--help`` text: name, default, range, description."""
+    lines = ['parameters (default; description):']
     for parameter, (default, description, bounds) in parameters.items():
         limits = f' [{bounds[0]}, {bounds[1]}]' if bounds else ''
         lines.append(f'  {parameter} = {default!r}{limits}: {description}')
     return '\n'.join(lines)
+
+
+def usage(name: str, summary: str, parameters: ParameterTable) -> str:
+    """Return the ``--help`` text of an executable: what it does and its parameters."""
+    return '\n'.join([f'usage: {name} [--ros-args -p NAME:=VALUE ... | --params-file FILE]',
+                      '', summary, '', parameter_help(parameters)])
 
 
 def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
