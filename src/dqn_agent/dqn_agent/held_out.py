@@ -114,6 +114,11 @@ class HeldOutEvaluator:
         """Return True while an evaluation is running."""
         return self._pending is not None
 
+    @property
+    def running_step(self) -> int | None:
+        """Return the training step of the evaluation running, or None."""
+        return None if self._pending is None else self._pending[1]
+
     def start(self, evaluation: int, total_steps: int, wall_time_s: float,
               snapshot: Path) -> None:
         """Start evaluating ``snapshot`` (a checkpoint); the caller checks ``busy`` first."""

@@ -91,6 +91,11 @@ def train_in_process(config: DqnConfig, run_dir: str | Path, resume: bool = Fals
                 if report is not None and time.monotonic() >= next_report:
                     next_report += report_every_s
                     report(format_progress(session))
+        if session.done:
+            session.finish_evaluation()
+            if report is not None:
+                for notice in session.take_notices():
+                    report(notice)
     except KeyboardInterrupt:
         interrupted = True
     finally:

@@ -205,7 +205,9 @@ class DqnTrainNode(Node):
             self.stop(f'trained {self.session.steps} steps')
             return
         decision = self.session.on_frame(frame.state, frame.measurement, frame.ground_truth)
-        if decision.episode_over:
+        if self.session.done:
+            self.stop(f'trained {self.session.steps} steps')
+        elif decision.episode_over:
             self.begin_episode()
         else:
             self._publish(decision)
@@ -497,6 +499,11 @@ def main(args=None) -> int:
             # running the same command again.
             bar.message(f'{node.stop_reason}; nothing trained, no checkpoint written')
             return node.exit_code
+        if session.done and session.evaluating is not None:
+            bar.message(f'waiting for the held-out evaluation of step {session.evaluating:,}')
+            session.finish_evaluation()
+            for notice in session.take_notices():
+                bar.message(notice)
         path = session.save()
         reason, lost = node.stop_reason, session.agent.learner_lost
         if lost is not None and lost not in reason:

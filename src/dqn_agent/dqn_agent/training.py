@@ -55,7 +55,7 @@ RESUME_OVERRIDABLE = ('total_steps', 'checkpoint_interval', 'save_replay', 'torc
                       'learner', 'numerics', 'eval_interval', 'eval_tracks', 'eval_max_steps')
 EVAL_DIR = 'eval'
 EVAL_CSV = 'eval.csv'
-# At the last step, how long the session waits for the evaluation still running.
+# At the end of a run, how long ``finish_evaluation`` waits for the one still running.
 FINAL_EVALUATION_TIMEOUT_S = 600.0
 
 
@@ -265,8 +265,6 @@ class TrainingSession:
             if self.steps >= self._next_evaluation:
                 self._next_evaluation += self.config.eval_interval
                 self._start_evaluation()
-            if self.done:
-                self._collect_evaluation(FINAL_EVALUATION_TIMEOUT_S)
         if action is None:
             self._finish_episode(outcome.terminated, outcome.truncated)
             return Decision(-1, 0.0, 0.0, True, outcome.reason)
@@ -345,6 +343,15 @@ class TrainingSession:
         return Progress(self.steps, self.config.total_steps, self.episodes, self.agent.epsilon,
                         self.average_reward, rate, eta, self.agent.stats.last_loss,
                         self.last_evaluation.summary() if self.last_evaluation else '')
+
+    @property
+    def evaluating(self) -> int | None:
+        """Return the step of the held-out evaluation still running, or None."""
+        return self._evaluator.running_step if self._evaluator is not None else None
+
+    def finish_evaluation(self, timeout_s: float = FINAL_EVALUATION_TIMEOUT_S) -> None:
+        """Wait (up to ``timeout_s``) for the running evaluation and log it (end of a run)."""
+        self._collect_evaluation(timeout_s)
 
     def take_notices(self) -> list[str]:
         """Return (and forget) the lines the session has for the user: evaluation results."""

@@ -64,7 +64,10 @@ def test_a_real_evaluation_writes_eval_csv_and_its_snapshot_becomes_best_pt(tmp_
                           eval_max_steps=40, total_steps=60, checkpoint_interval=10**6)
     session = TrainingSession(config, tmp_path / 'run')
     try:
-        train_until(session, ToyLine(1), 60)  # the last step waits for its evaluation
+        train_until(session, ToyLine(1), 60)
+        assert session.evaluating == 60
+        session.finish_evaluation()
+        assert session.evaluating is None
         online = {name: tensor.clone() for name, tensor in
                   session.agent.online.state_dict().items()}
         notices = session.take_notices()
