@@ -4,7 +4,7 @@
 dqn_agent:
   ros__parameters:
     seed: 0
-    total_steps: 200000
+    total_steps: 80000
     gamma: 0.99
     learning_rate: 0.0001
     adam_eps: 0.00015

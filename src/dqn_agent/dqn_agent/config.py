@@ -72,9 +72,10 @@ class DqnConfig:
 
     seed: int = _param(0, 'Seed of network init, exploration, replay sampling and episode '
                           'plans: same seed and settings give the same run', 0, 2**31 - 1)
-    total_steps: int = _param(200_000, 'Environment steps to train for (measured: 21-25 '
-                                       'minutes at 136-156 steps/s through the ROS graph on '
-                                       '2 cores)', 1, 10**9)
+    total_steps: int = _param(80_000, 'Environment steps to train for (measured: every '
+                                      'held-out track lapped, as close to the line as VNS, '
+                                      'from 40-45k steps on in 3 of 3 seeds; twice that)',
+                              1, 10**9)
     gamma: float = _param(0.99, 'Discount factor of future rewards', 0.0, 1.0)
     learning_rate: float = _param(1e-4, 'Adam learning rate', 1e-7, 1.0)
     adam_eps: float = _param(1.5e-4, 'Adam epsilon (the Rainbow / Dopamine value for DQN on '
