@@ -355,7 +355,9 @@ class ProgressBar:
         self._last_log = 0.0
 
     def show(self, session: TrainingSession) -> None:
-        """Draw the current progress."""
+        """Draw the current progress, after the session's notices (shown even without a bar)."""
+        for notice in session.take_notices():
+            self.message(notice)
         if not self._enabled:
             return
         progress, health = session.progress(), session.health
@@ -368,8 +370,6 @@ class ProgressBar:
                 f'ETA {eta} | fwd {health.forward_share:.0%} | '
                 f'progress {health.progress_m:.1f} m'
                 + (f' | {progress.evaluation}' if progress.evaluation else ''))
-        for notice in session.take_notices():
-            self.message(notice)
         if self._live:
             width = 28
             filled = int(share * width)

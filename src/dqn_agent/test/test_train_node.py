@@ -1,11 +1,13 @@
 """train's command line, the children it starts, and how it words the way a run ends."""
 
+import io
 from pathlib import Path
 import signal
+from types import SimpleNamespace
 
 from dqn_agent.config import DqnConfig, parameter_names
 from dqn_agent.train_node import (_failure, _parse_arguments, _signal_stop, ERROR_LOG,
-                                  graph_children, main, NODE_PARAMETERS)
+                                  graph_children, main, NODE_PARAMETERS, ProgressBar)
 import pytest
 
 
@@ -52,3 +54,10 @@ def test_help_lists_every_hyperparameter_and_node_parameter(capsys):
     for name in [*parameter_names(), *NODE_PARAMETERS]:
         assert f'\n  {name} = ' in text, name
     assert "\n  numerics = 'auto': " in text
+
+
+def test_evaluation_notices_are_printed_without_a_progress_bar_too():
+    stream = io.StringIO()
+    session = SimpleNamespace(take_notices=lambda: ['eval @10,000: 3/3 lapped, RMSE 30.0 px'])
+    ProgressBar(stream=stream, enabled=False).show(session)
+    assert stream.getvalue() == 'eval @10,000: 3/3 lapped, RMSE 30.0 px\n'
