@@ -22,6 +22,7 @@ from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track import resolve_track, TrackError
 import yaml
 
+from .agent import LearnerError
 from .checkpoint import CheckpointError
 from .config import ConfigError, DqnConfig, parameter_names, preset, PRESETS
 from .training import load_run_config, RESUME_OVERRIDABLE, TrainingError, TrainingSession
@@ -173,6 +174,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, CheckpointError, TrainingError, TrackError) as error:
         print(f'dqn_agent.inprocess: {error}', file=sys.stderr)
         return 2
+    except LearnerError as error:
+        # train_in_process saved last.pt on the way out, from what the acting side holds.
+        print(f'dqn_agent.inprocess: {error}; checkpoint saved: {run_dir / "last.pt"}',
+              file=sys.stderr)
+        return 1
     state = 'interrupted' if summary.interrupted else 'finished'
     print(f'{state}: {summary.steps} steps, {summary.episodes} episodes, '
           f'{summary.steps_per_s:.0f} steps/s; checkpoint {summary.run_dir / "last.pt"}')

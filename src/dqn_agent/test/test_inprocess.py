@@ -1,9 +1,14 @@
 """In-process training on the real simulator: runs, checkpoints, resumes, repeats by seed."""
 
 import csv
+import multiprocessing
+import os
+import signal
 import subprocess
 import sys
 
+from dqn_agent import inprocess
+from dqn_agent.checkpoint import load_checkpoint
 from dqn_agent.config import DqnConfig
 from dqn_agent.inprocess import main, train_in_process
 from dqn_agent.policy import make_controller
@@ -59,3 +64,28 @@ def test_command_line_help_and_bad_arguments(tmp_path, capsys):
     assert 'unknown track' in capsys.readouterr().err
     assert main(['--run-dir', str(tmp_path / 'z'), '--resume']) == 2
     assert 'does not exist' in capsys.readouterr().err
+
+
+def test_a_killed_learner_process_ends_the_run_with_one_line_and_a_saved_checkpoint(
+        tmp_path, monkeypatch, capsys):
+    def kill_the_learner(line: str) -> None:
+        for child in multiprocessing.active_children():
+            if child.name == 'dqn-learner':
+                os.kill(child.pid, signal.SIGKILL)
+
+    def train_and_kill(*args, **kwargs):
+        return train_in_process(*args, **{**kwargs, 'report': kill_the_learner,
+                                          'report_every_s': 0.0})
+
+    monkeypatch.setattr(inprocess, 'format_progress', lambda session: '')
+    monkeypatch.setattr(inprocess, 'train_in_process', train_and_kill)
+    code = main(['--run-dir', str(tmp_path / 'run'), '--steps', '3000', '--quiet',
+                 '--set', 'learner=process', '--set', 'learning_starts=100',
+                 '--set', 'replay_capacity=2000', '--set', 'eval_interval=0'])
+    assert code == 1
+    error = capsys.readouterr().err
+    assert 'learner process ended unexpectedly (killed by SIGKILL)' in error
+    assert 'checkpoint saved' in error and 'Traceback' not in error
+    saved = load_checkpoint(tmp_path / 'run' / 'last.pt')
+    assert 0 < saved['agent']['steps'] < 3000
+    assert 'learner_lost' in saved['agent']
