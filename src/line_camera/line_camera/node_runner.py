@@ -1,9 +1,10 @@
 """
-The ``main`` of a node: init, build, spin until Ctrl-C or SIGTERM, a last action, shut down.
+The ``main`` of a node: init, build, spin until a stop signal, a last action, shut down.
 
 rclpy's own signal handlers shut the context down inside the signal, so nothing can be
 published afterwards: a motion node could not send its final zero Twist. :func:`run_node`
-therefore installs its own: SIGINT and SIGTERM only set a flag, and the executor spins in short
+therefore installs its own: SIGINT, SIGTERM and SIGHUP (a closed terminal: killed by it, a node
+would leave its Fast DDS files in /dev/shm) only set a flag, and the executor spins in short
 slices so the request is seen within 0.1 s even when no message arrives. Then
 ``on_stop(node)`` runs while the context is still valid, the node is destroyed and the
 context shut down (:func:`end_node`).
@@ -82,7 +83,7 @@ def prepare_process() -> None:
 
 
 class _StopRequest:
-    """Set by SIGINT / SIGTERM; the spin loop checks it between two slices."""
+    """Set by SIGINT / SIGTERM / SIGHUP; the spin loop checks it between two slices."""
 
     def __init__(self):
         self.signal = None
@@ -126,7 +127,7 @@ def run_node(name: str, node_factory: Callable[[], Node], args: Optional[Sequenc
     # by the executor as a callback failure with a traceback.
     stop_request = _StopRequest()
     previous = {signum: signal.signal(signum, stop_request)
-                for signum in (signal.SIGINT, signal.SIGTERM)}
+                for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     node = None
     try:
         try:

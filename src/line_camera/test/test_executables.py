@@ -1,5 +1,6 @@
 """The installed executables as separate processes: shutdown and bad settings."""
 
+import signal
 import subprocess
 import sys
 import time
@@ -95,3 +96,17 @@ def test_end_node_bounds_a_hanging_teardown(hang):
         assert time.monotonic() - started >= TEARDOWN_TIMEOUT_S
     else:
         assert (result.returncode, result.stdout, result.stderr) == (0, 'ended\n', '')
+
+
+def test_a_closed_terminal_stops_a_node_like_ctrl_c(ros_node, tmp_path):
+    commands = []
+    ros_node.create_subscription(Twist, '/cmd_vel', commands.append, 10)
+    errors = ros_node.create_publisher(PointStamped, '/line_camera/moment_error', 10)
+    with NodeProcess('line_camera', 'vns_follower', log_dir=tmp_path) as follower:
+        spin_until(ros_node, lambda: errors.get_subscription_count() > 0, START_TIMEOUT_S,
+                   'vns_follower subscribed')
+        follower.process.send_signal(signal.SIGHUP)
+        # Killed by SIGHUP it would leave its Fast DDS files; stopped, it sends the zero Twist.
+        assert follower.process.wait(timeout=5.0) == 0
+        spin_until(ros_node, lambda: commands, 5.0, 'the zero Twist')
+    assert (commands[-1].linear.x, commands[-1].angular.z) == (0.0, 0.0)
