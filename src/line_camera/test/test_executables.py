@@ -13,7 +13,10 @@ import pytest
 START_TIMEOUT_S = 20.0
 
 
-def test_vns_follower_answers_and_stops_the_robot_on_ctrl_c(ros_node, tmp_path):
+# A closed terminal (SIGHUP) stops a node as Ctrl-C does: killed by it, a node would leave its
+# Fast DDS files behind and never send the zero Twist.
+@pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGHUP])
+def test_vns_follower_answers_and_stops_the_robot_on_ctrl_c(ros_node, tmp_path, stop_signal):
     commands = []
     ros_node.create_subscription(Twist, '/cmd_vel', commands.append, 10)
     errors = ros_node.create_publisher(PointStamped, '/line_camera/moment_error', 10)
@@ -26,7 +29,8 @@ def test_vns_follower_answers_and_stops_the_robot_on_ctrl_c(ros_node, tmp_path):
         errors.publish(msg)
         spin_until(ros_node, lambda: commands, 5.0, 'a command')
         assert (commands[0].linear.x, commands[0].angular.z) == (0.0, -0.5)
-        assert follower.stop(timeout=5.0) == 0
+        follower.process.send_signal(stop_signal)
+        assert follower.process.wait(timeout=5.0) == 0
         spin_until(ros_node, lambda: len(commands) == 2, 5.0, 'the zero Twist')
     assert (commands[1].linear.x, commands[1].angular.z) == (0.0, 0.0)
     assert 'Traceback' not in follower.log_path.read_text()
@@ -96,17 +100,3 @@ def test_end_node_bounds_a_hanging_teardown(hang):
         assert time.monotonic() - started >= TEARDOWN_TIMEOUT_S
     else:
         assert (result.returncode, result.stdout, result.stderr) == (0, 'ended\n', '')
-
-
-def test_a_closed_terminal_stops_a_node_like_ctrl_c(ros_node, tmp_path):
-    commands = []
-    ros_node.create_subscription(Twist, '/cmd_vel', commands.append, 10)
-    errors = ros_node.create_publisher(PointStamped, '/line_camera/moment_error', 10)
-    with NodeProcess('line_camera', 'vns_follower', log_dir=tmp_path) as follower:
-        spin_until(ros_node, lambda: errors.get_subscription_count() > 0, START_TIMEOUT_S,
-                   'vns_follower subscribed')
-        follower.process.send_signal(signal.SIGHUP)
-        # Killed by SIGHUP it would leave its Fast DDS files; stopped, it sends the zero Twist.
-        assert follower.process.wait(timeout=5.0) == 0
-        spin_until(ros_node, lambda: commands, 5.0, 'the zero Twist')
-    assert (commands[-1].linear.x, commands[-1].angular.z) == (0.0, 0.0)
