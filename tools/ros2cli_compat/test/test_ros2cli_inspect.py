@@ -139,8 +139,10 @@ def test_param_set_is_refused_by_the_node_on_stderr(graph_runs):
 
 
 def test_param_set_goes_through_the_node_callbacks(project_graph):
-    # Independent commands run side by side; the value read back is checked after.
-    runs = {name: start_ros2('param', *arguments) for name, arguments in {
+    # Independent commands run side by side; the value read back is checked after. Three
+    # starting at once on a busy machine can take longer than the default wait to discover the
+    # node: --timeout (ros2param's own option) gives them that time.
+    runs = {name: start_ros2('param', *arguments, '--timeout', '15') for name, arguments in {
         'applied': ('set', '/fwmr_sim', 'track', 'seed:7'),
         'refused': ('set', '/fwmr_sim', 'image_width', '100'),
         'unchanged': ('get', '/fwmr_sim', 'image_width', '--hide-type')}.items()}
