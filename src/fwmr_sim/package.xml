@@ -7,6 +7,7 @@
   <maintainer email="maintainers@line-follow-dqn.org">Line Follow DQN maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>line_follow_contract</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

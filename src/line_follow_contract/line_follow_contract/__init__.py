@@ -1,0 +1,1 @@
+"""The contract between the workspace's nodes, in code (see docs/ARCHITECTURE.md)."""
