@@ -10,5 +10,6 @@ vns_follower:
     angular_speed: 0.5
     gain: 0.02
     slowdown_px: 120.0
+    search_lost_line: true
     stall_timeout: 5.0
     reset_service: fwmr_sim/reset

@@ -20,14 +20,18 @@ every track at 29-43 px, 80 px at 78-84 px (the lead's prototype: 34-38 and 74-8
 tracks); continuous ``gain`` 0.02 rad/s per px with ``slowdown_px`` 120 laps at 22-43 px,
 against 51-74 px for gain 0.004 with 240 px.
 
-Lost line: turn in place toward the side where the line was last seen (the sign of the last
-error outside the dead band; before any sighting, left) until the line is back.
+Lost line (``search_lost_line``, on by default): a classical search, turning in place toward the
+side where the line was last seen (the sign of the last error outside the dead band; before any
+sighting, left) until the line is back. Where a curve meets a straight at an acute angle, or a
+turn exceeds about 150 degrees, the line leaves the view on the side it turns to, so turning that
+way finds it again. Off, the robot stands still once the line is lost (the line is declared
+lost: the evaluation's or the trainer's lost patience then ends the episode).
 """
 
 import math
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
-from line_camera.actions import PAPER_ACTIONS
+from line_follow_contract.actions import PAPER_ACTIONS
 from line_camera.perception import LineMeasurement
 
 LEFT, FORWARD, RIGHT = 0, 1, 2
@@ -44,7 +48,7 @@ class VnsController:
     def __init__(self, dead_band_px: float = 20.0, continuous: bool = False,
                  feature: str = 'moment', linear_speed: float = PAPER_ACTIONS[FORWARD].linear_x,
                  angular_speed: float = PAPER_ACTIONS[LEFT].angular_z, gain: float = 0.02,
-                 slowdown_px: float = 120.0):
+                 slowdown_px: float = 120.0, search_lost_line: bool = True):
         if feature not in FEATURES:
             raise ValueError(f'feature must be one of {FEATURES}, got {feature!r}')
         for name, value in (('dead_band_px', dead_band_px), ('linear_speed', linear_speed),
@@ -60,6 +64,7 @@ class VnsController:
         self.angular_speed = angular_speed
         self.gain = gain
         self.slowdown_px = slowdown_px
+        self.search_lost_line = bool(search_lost_line)
         self._last_side = LEFT
 
     def reset(self) -> None:
@@ -74,10 +79,14 @@ class VnsController:
             return measurement.centroid_error_px
         return measurement.error_px
 
-    def decide_error(self, error_px: float) -> int:
-        """Return the discrete action (index into PAPER_ACTIONS) for an error; NaN = lost."""
+    def decide_error(self, error_px: float) -> Optional[int]:
+        """
+        Return the discrete action (index into PAPER_ACTIONS) for an error; NaN = lost.
+
+        A lost line gives the search turn, or None (stand still) when the search is off.
+        """
         if not math.isfinite(error_px):
-            return self._last_side
+            return self._last_side if self.search_lost_line else None
         if abs(error_px) <= self.dead_band_px:
             return FORWARD
         self._last_side = RIGHT if error_px > 0.0 else LEFT
@@ -92,7 +101,7 @@ class VnsController:
         linear_x = self.linear_speed * max(0.0, 1.0 - abs(error_px) / self.slowdown_px)
         return linear_x, angular_z
 
-    def decide(self, measurement: LineMeasurement) -> int:
+    def decide(self, measurement: LineMeasurement) -> Optional[int]:
         """Return the discrete action (index into PAPER_ACTIONS) for a measurement."""
         return self.decide_error(self.error_of(measurement))
 
@@ -104,15 +113,26 @@ class VnsController:
         """Evaluation-plugin protocol: command for ``observation.measurement``."""
         return self.command(observation.measurement)
 
-    def _scaled(self, action: int) -> Tuple[float, float]:
-        """Return a discrete action's Twist at this controller's speeds."""
+    def _scaled(self, action: Optional[int]) -> Tuple[float, float]:
+        """Return a discrete action's Twist at this controller's speeds (None: stand still)."""
+        if action is None:
+            return 0.0, 0.0
         if action == FORWARD:
             return self.linear_speed, 0.0
         return 0.0, self.angular_speed if action == LEFT else -self.angular_speed
 
 
+def _flag(text: str) -> bool:
+    """Parse a plugin option's true/false (the report passes every option as a string)."""
+    value = text.strip().lower()
+    if value not in ('true', 'false', '1', '0'):
+        raise ValueError(f'{text!r} is not true or false')
+    return value in ('true', '1')
+
+
 OPTION_TYPES: Dict[str, type] = {'dead_band_px': float, 'feature': str, 'linear_speed': float,
-                                 'angular_speed': float, 'gain': float, 'slowdown_px': float}
+                                 'angular_speed': float, 'gain': float, 'slowdown_px': float,
+                                 'search_lost_line': _flag}
 
 
 def _from_options(continuous: bool, options: Dict[str, str]) -> VnsController:
@@ -125,7 +145,8 @@ def _from_options(continuous: bool, options: Dict[str, str]) -> VnsController:
         try:
             values[name] = OPTION_TYPES[name](text)
         except ValueError:
-            raise ValueError(f'VNS option {name}={text!r} is not a number') from None
+            raise ValueError(f'VNS option {name}={text!r} is not a '
+                             f"{'flag' if name == 'search_lost_line' else 'number'}") from None
     return VnsController(continuous=continuous, **values)
 
 

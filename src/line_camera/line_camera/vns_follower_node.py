@@ -17,7 +17,7 @@ from typing import List, Optional, Tuple
 
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.line_camera_node import ERROR_QOS, LINE_ERROR_TOPIC, MOMENT_ERROR_TOPIC
-from line_camera.node_runner import run_node
+from line_follow_contract.runtime import run_node
 from line_camera.parameters import declare_parameters
 from line_camera.vns import FEATURES, VnsController
 from rclpy.clock import Clock, ClockType
@@ -46,6 +46,8 @@ PARAMETERS = {
     'gain': (_VNS.gain, 'continuous: angular_z per px of error (rad/s/px)', (0.0, 1.0)),
     'slowdown_px': (_VNS.slowdown_px, 'continuous: linear_x falls linearly to 0 at this '
                     '|error| (px)', (1.0, 10_000.0)),
+    'search_lost_line': (_VNS.search_lost_line, 'a lost line: turn in place toward the side '
+                         'where it was last seen (true) or stand still (false)', None),
     'stall_timeout': (5.0, 'call reset_service after this long without a new frame (s, wall '
                       'clock); 0 = never', (0.0, 3600.0)),
     'reset_service': ('fwmr_sim/reset', 'std_srvs/Trigger service that restarts the episode',
@@ -69,7 +71,7 @@ class VnsFollowerNode(Node):
             dead_band_px=values['dead_band_px'], continuous=values['mode'] == 'continuous',
             feature=values['feature'], linear_speed=values['linear_speed'],
             angular_speed=values['angular_speed'], gain=values['gain'],
-            slowdown_px=values['slowdown_px'])
+            slowdown_px=values['slowdown_px'], search_lost_line=values['search_lost_line'])
         self._stall_timeout = values['stall_timeout']
         self._last_stamp: Optional[Tuple[int, int]] = None
         self._last_frame_time = time.monotonic()

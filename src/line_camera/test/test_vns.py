@@ -3,7 +3,7 @@
 from importlib.metadata import entry_points
 import math
 
-from line_camera.actions import PAPER_ACTIONS
+from line_follow_contract.actions import PAPER_ACTIONS
 from line_camera.perception import LineMeasurement
 from line_camera.vns import FORWARD, LEFT, RIGHT, vns, vns_continuous, VnsController
 import pytest
@@ -57,6 +57,27 @@ def test_lost_line_turns_toward_where_it_was_last_seen():
     controller.decide(seen(60.0))
     controller.reset()
     assert controller.decide(LOST) == LEFT
+
+
+def test_search_off_stands_still_on_a_lost_line_and_servoes_as_before():
+    for continuous in (False, True):
+        controller = VnsController(continuous=continuous, search_lost_line=False)
+        controller.command(seen(120.0))
+        assert controller.decide(LOST) is None
+        assert controller.command(LOST) == (0.0, 0.0)
+        assert controller.command(seen(-120.0)) == (0.0, 0.5)
+
+
+def test_search_turns_back_onto_a_line_that_left_the_view_in_a_sharp_turn():
+    # Feed the controller a left turn sharper than the camera can follow: the line drifts to the
+    # left edge and out of the view; the search must keep turning left until it is back.
+    controller = VnsController()
+    for error in (-10.0, -40.0, -90.0, -200.0):
+        controller.command(seen(error))
+    searching = [controller.command(LOST) for _ in range(20)]
+    assert set(searching) == {(0.0, 0.5)}
+    assert controller.command(seen(-30.0)) == (0.0, 0.5)
+    assert controller.command(seen(0.0)) == (0.2, 0.0)
 
 
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
@@ -120,3 +141,7 @@ def test_plugin_options_are_checked():
         vns(speed='1')
     with pytest.raises(ValueError, match='gain=.fast. is not a number'):
         vns_continuous(gain='fast')
+    assert vns(search_lost_line='false').search_lost_line is False
+    assert vns_continuous(search_lost_line='True').search_lost_line is True
+    with pytest.raises(ValueError, match='search_lost_line=.maybe. is not a flag'):
+        vns(search_lost_line='maybe')

@@ -125,6 +125,15 @@ def test_rect_feature_follows_line_error_and_continuous_mode_is_proportional():
         graph.close()
 
 
+def test_search_lost_line_false_stands_still_where_the_line_is_lost():
+    graph = Graph(search_lost_line=False)
+    try:
+        assert twist(graph.answer(85.0, 1)) == (0.0, -0.5)
+        assert twist(graph.answer(math.nan, 2, seen=False)) == (0.0, 0.0)
+    finally:
+        graph.close()
+
+
 def test_huge_and_infinite_errors_give_commands_within_the_limits(graph):
     for sec, error in enumerate((1e300, -math.inf, math.inf, -1e300), start=1):
         linear_x, angular_z = twist(graph.answer(error, sec))
