@@ -16,11 +16,11 @@ import platform
 import time
 
 import cv2
-from line_camera.image_conversion import image_to_ndarray, ndarray_to_image
 from line_camera.line_camera_node import LineCameraNode
 from line_camera.perception import (LinePerception, measure_line, PerceptionConfig,
                                     preprocess_state)
 from line_camera.synthetic import line_frame, vertical_line
+from line_follow_contract.image_conversion import image_to_ndarray, ndarray_to_image
 import numpy as np
 import rclpy
 from std_msgs.msg import Header

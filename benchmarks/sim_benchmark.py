@@ -20,7 +20,7 @@ import time
 
 from fwmr_sim.simulation import FwmrSimulation, SimConfig
 from fwmr_sim.task import LineFollowingTask
-from fwmr_sim.track import resolve_track
+from fwmr_sim.track_specs import resolve_track
 from geometry_msgs.msg import Twist, Vector3
 import numpy as np
 
@@ -116,7 +116,7 @@ def bench_rate_sweep(track) -> None:
 
 def bench_lockstep_ros(seconds: float) -> None:
     import rclpy
-    from line_camera.testing import isolate_ros_graph, NodeProcess, spin_until
+    from line_follow_contract.testing import isolate_ros_graph, NodeProcess, spin_until
     from rclpy.qos import qos_profile_sensor_data, QoSProfile
     from sensor_msgs.msg import Image
 

@@ -18,7 +18,7 @@ import sys
 import tempfile
 import time
 
-from line_camera.testing import child_processes, isolate_ros_graph, NodeProcess
+from line_follow_contract.testing import child_processes, isolate_ros_graph, NodeProcess
 
 
 def resident_mib(pid: int) -> float:

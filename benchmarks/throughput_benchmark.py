@@ -47,8 +47,8 @@ from dqn_agent.config import preset
 from dqn_agent.inprocess import parse_assignment, train_in_process
 from dqn_agent.network import QNetwork
 from dqn_agent.numerics import describe_cpu, Numerics
-from line_camera.node_runner import prepare_process
-from line_camera.testing import child_processes, isolate_ros_graph, NodeProcess
+from line_follow_contract.runtime import prepare_process
+from line_follow_contract.testing import child_processes, isolate_ros_graph, NodeProcess
 import torch
 
 POLL_PERIOD_S = 0.1
@@ -220,7 +220,7 @@ def main(argv=None) -> int:
                      checkpoint_interval=10**9)
     work = Path(tempfile.mkdtemp(prefix='throughput_'))
     isolate_ros_graph()
-    # The graph's nodes do the same for themselves (line_camera.node_runner).
+    # The graph's nodes do the same for themselves (line_follow_contract.runtime).
     prepare_process()
 
     print(f'settings: {", ".join(f"{key}={value}" for key, value in sorted(overrides.items()))}')

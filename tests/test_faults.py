@@ -29,9 +29,9 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from dqn_agent.checkpoint import load_checkpoint
 from geometry_msgs.msg import PointStamped, Twist
-from line_camera.image_conversion import ndarray_to_image
 from line_camera.synthetic import line_frame, vertical_line
-from line_camera.testing import clean_stale_shm, NodeProcess, spin_until, wait_for
+from line_follow_contract.image_conversion import ndarray_to_image
+from line_follow_contract.testing import clean_stale_shm, NodeProcess, spin_until, wait_for
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest

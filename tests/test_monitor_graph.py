@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from line_camera.testing import NodeProcess, spin_until
+from line_follow_contract.testing import NodeProcess, spin_until
 import pytest
 
 # A stand-alone process publishing a known sequence on /line_error and the ground truth:

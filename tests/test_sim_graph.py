@@ -10,7 +10,7 @@ ends the node cleanly.
 import time
 
 from geometry_msgs.msg import PointStamped, Twist, Vector3
-from line_camera.testing import NodeProcess, spin_until
+from line_follow_contract.testing import NodeProcess, spin_until
 from nav_msgs.msg import Odometry
 import pytest
 from rcl_interfaces.srv import SetParameters

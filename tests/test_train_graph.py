@@ -14,7 +14,8 @@ import signal
 import time
 
 from dqn_agent.checkpoint import load_checkpoint
-from line_camera.testing import child_processes, clean_stale_shm, NodeProcess, wait_for
+from line_follow_contract.testing import (child_processes, clean_stale_shm, NodeProcess,
+                                          wait_for)
 import pytest
 
 # Small enough for a test, large enough that updates run: 64 warm-up steps, then one batch of

@@ -11,7 +11,7 @@ import shutil
 import subprocess
 
 from geometry_msgs.msg import PointStamped
-from line_camera.testing import NodeProcess, spin_until
+from line_follow_contract.testing import NodeProcess, spin_until
 from rclpy.qos import QoSProfile
 
 # One lap of the default track (11.9 m) takes ~790 control periods of 0.1 s sim time; through

@@ -8,7 +8,6 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['fastdds_loopback.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -30,10 +29,6 @@ setup(
         'line_error_monitor.controllers': [
             'vns = line_camera.vns:vns',
             'vns_continuous = line_camera.vns:vns_continuous',
-        ],
-        # Every pytest run in the workspace gets its own ROS domain (see line_camera.testing).
-        'pytest11': [
-            'line_camera_ros_testing = line_camera.testing',
         ],
     },
 )

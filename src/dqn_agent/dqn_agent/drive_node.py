@@ -19,9 +19,9 @@ import sys
 import tempfile
 
 from geometry_msgs.msg import Twist
-from line_camera.image_conversion import image_to_mono, ImageConversionError
-from line_camera.node_runner import run_node
 from line_camera.parameters import declare_parameters
+from line_follow_contract.image_conversion import image_to_mono, ImageConversionError
+from line_follow_contract.runtime import run_node
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image

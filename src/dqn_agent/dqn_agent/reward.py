@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import math
 from typing import Callable, Sequence
 
-from line_camera.actions import Action, FORWARD_SPEED, TURN_RATE
+from line_follow_contract.actions import Action, FORWARD_SPEED, TURN_RATE
 
 MAX_ERROR_PX = 220.0
 TERMINAL_REWARD = -2.0

@@ -7,7 +7,7 @@ from dqn_agent.checkpoint import CheckpointError
 from dqn_agent.config import DqnConfig
 from dqn_agent.policy import DqnController, GreedyPolicy, make_controller
 from dqn_agent.training import TrainingSession
-from line_camera.actions import WIDE_ACTIONS
+from line_follow_contract.actions import WIDE_ACTIONS
 import numpy as np
 import pytest
 import torch

@@ -4,7 +4,7 @@ import math
 
 from dqn_agent.reward import (corrected_reward, episode_terminated, EpisodeRules,
                               paper_reward, precision_reward, reward_fn, turn_weight)
-from line_camera.actions import Action, PAPER_ACTIONS
+from line_follow_contract.actions import Action, PAPER_ACTIONS
 import pytest
 
 LEFT, FORWARD, RIGHT = PAPER_ACTIONS

@@ -31,8 +31,8 @@ lost: the evaluation's or the trainer's lost patience then ends the episode).
 import math
 from typing import Dict, Optional, Tuple
 
-from line_follow_contract.actions import PAPER_ACTIONS
 from line_camera.perception import LineMeasurement
+from line_follow_contract.actions import PAPER_ACTIONS
 
 LEFT, FORWARD, RIGHT = 0, 1, 2
 FEATURES = ('moment', 'rect')

@@ -2,12 +2,11 @@
 
 import signal
 import subprocess
-import sys
 import time
 
 from geometry_msgs.msg import PointStamped, Twist
-from line_camera.node_runner import TEARDOWN_TIMEOUT_S
-from line_camera.testing import find_executable, NodeProcess, spin_until
+from line_follow_contract.launcher import find_executable
+from line_follow_contract.testing import NodeProcess, spin_until
 import pytest
 
 START_TIMEOUT_S = 20.0
@@ -71,32 +70,3 @@ def test_help_lists_the_parameters_and_exits(executable, parameter):
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith(f'usage: {executable}')
     assert parameter in result.stdout
-
-
-# A node whose teardown hangs as Fast DDS's participant deletion sometimes does: in C code that
-# keeps the GIL.
-END_NODE = """
-import ctypes
-import rclpy
-from line_camera.node_runner import end_node
-rclpy.init()
-node = rclpy.create_node('teardown_check')
-if {hang}:
-    node.destroy_node = lambda: ctypes.PyDLL(None).sleep(60)
-end_node(node)
-print('ended', flush=True)
-"""
-
-
-@pytest.mark.parametrize('hang', [False, True])
-def test_end_node_bounds_a_hanging_teardown(hang):
-    started = time.monotonic()
-    result = subprocess.run([sys.executable, '-c', END_NODE.format(hang=hang)],
-                            capture_output=True, text=True, timeout=30)
-    if hang:
-        assert result.returncode == 1
-        assert result.stdout == ''
-        assert 'Timeout' in result.stderr and 'end_node' in result.stderr
-        assert time.monotonic() - started >= TEARDOWN_TIMEOUT_S
-    else:
-        assert (result.returncode, result.stdout, result.stderr) == (0, 'ended\n', '')

@@ -4,10 +4,10 @@ import math
 import time
 
 from geometry_msgs.msg import PointStamped
-from line_camera.image_conversion import image_to_ndarray, ndarray_to_image
-from line_camera.line_camera_node import LineCameraNode, ThrottledErrorLog
+from line_camera.line_camera_node import LineCameraNode
 from line_camera.perception import PerceptionConfig, preprocess_state
 from line_camera.synthetic import line_frame, vertical_line
+from line_follow_contract.image_conversion import image_to_ndarray, ndarray_to_image
 import numpy as np
 import pytest
 import rclpy
@@ -184,23 +184,3 @@ def test_parameters_reach_the_perception_and_the_queue():
         assert image_subscription.qos_profile.depth == 4
     finally:
         graph.close()
-
-
-def test_throttled_error_log_logs_each_kind_once_per_interval():
-    lines, now = [], [100.0]
-    log = ThrottledErrorLog(lines.append, interval=5.0, clock=lambda: now[0])
-    log.report('data_size', 'short 1')
-    for index in range(50):
-        now[0] += 0.01
-        log.report('data_size', f'short {index + 2}')
-        log.report('zero_size', 'empty')
-    assert lines == ['skipping bad frame (data_size): short 1',
-                     'skipping bad frame (zero_size): empty']
-    now[0] = 105.2
-    log.report('data_size', 'short 52')
-    assert len(lines) == 3
-    assert lines[2].startswith('skipped 51 bad frame(s) (data_size) in the last 5.2 s')
-    assert lines[2].endswith('latest: short 52')
-    now[0] = 105.3
-    log.report('data_size', 'short 53')
-    assert len(lines) == 3

@@ -3,9 +3,9 @@
 from importlib.metadata import entry_points
 import math
 
-from line_follow_contract.actions import PAPER_ACTIONS
 from line_camera.perception import LineMeasurement
 from line_camera.vns import FORWARD, LEFT, RIGHT, vns, vns_continuous, VnsController
+from line_follow_contract.actions import PAPER_ACTIONS
 import pytest
 
 LOST = LineMeasurement(False, math.nan, math.nan, 240.0, None)

@@ -16,11 +16,11 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Twist
-from line_camera.node_runner import run_node
 from line_camera.parameters import declare_parameters
 from line_error_monitor.pairing import EpisodeWatcher, StampPairer
 from line_error_monitor.recording import McapRecorder, RecordingError
 from line_error_monitor.statistics import SUMMARY_KEYS, TrackingStatistics
+from line_follow_contract.runtime import run_node
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile

@@ -4,7 +4,7 @@
   peer 127.0.0.1 on up to 32 participant ports, shared memory and UDP), with every UDP socket
   bound to 127.0.0.1: the rmw's own UDP transport listens on all interfaces. Used with
   ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT (so the rmw adds nothing); both are set by
-  line_camera.dds_environment.confine_to_loopback.
+  line_follow_contract.dds_environment.confine_to_loopback.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>

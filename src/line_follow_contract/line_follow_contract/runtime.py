@@ -8,6 +8,9 @@ would leave its Fast DDS files in /dev/shm) only set a flag, and the executor sp
 slices so the request is seen within 0.1 s even when no message arrives. Then
 ``on_stop(node)`` runs while the context is still valid, the node is destroyed and the
 context shut down (:func:`end_node`).
+
+Also the process set-up every node shares (:func:`prepare_process`, :func:`make_executor`), the
+``--help`` text of its parameters and :class:`ThrottledErrorLog` for bad input that repeats.
 """
 
 import ctypes
@@ -16,11 +19,12 @@ import faulthandler
 import os
 import signal
 import sys
-from typing import Callable, Optional, Sequence
+import time
+from typing import Callable, Dict, Optional, Sequence
 
 import cv2
-from line_camera.dds_environment import confine_to_loopback
-from line_camera.parameters import ParameterTable
+from line_follow_contract.dds_environment import confine_to_loopback
+from line_follow_contract.settings import parameter_help, ParameterTable
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -92,15 +96,6 @@ class _StopRequest:
         self.signal = signum
 
 
-def parameter_help(parameters: ParameterTable) -> str:
-    """Return the parameters block of a ``--help`` text: name, default, range, description."""
-    lines = ['parameters (default; description):']
-    for parameter, (default, description, bounds) in parameters.items():
-        limits = f' [{bounds[0]}, {bounds[1]}]' if bounds else ''
-        lines.append(f'  {parameter} = {default!r}{limits}: {description}')
-    return '\n'.join(lines)
-
-
 def usage(name: str, summary: str, parameters: ParameterTable) -> str:
     """Return the ``--help`` text of an executable: what it does and its parameters."""
     return '\n'.join([f'usage: {name} [--ros-args -p NAME:=VALUE ... | --params-file FILE]',
@@ -164,3 +159,36 @@ def end_node(node: Optional[Node]) -> None:
         rclpy.try_shutdown()
     finally:
         faulthandler.cancel_dump_traceback_later()
+
+
+class ThrottledErrorLog:
+    """
+    Count errors by kind and log each kind at most once per interval.
+
+    The first error of a kind is logged at once; later ones are counted and the count is
+    logged with the latest message once ``interval`` seconds have passed since the last line.
+    """
+
+    def __init__(self, log: Callable[[str], None], interval: float,
+                 clock: Callable[[], float] = time.monotonic):
+        self._log = log
+        self._interval = interval
+        self._clock = clock
+        self._last_logged: Dict[str, float] = {}
+        self._unlogged: Dict[str, int] = {}
+
+    def report(self, kind: str, message: str) -> None:
+        """Count one error of ``kind``; log it if this kind has been quiet long enough."""
+        count = self._unlogged.get(kind, 0) + 1
+        now = self._clock()
+        last = self._last_logged.get(kind)
+        if last is not None and now - last < self._interval:
+            self._unlogged[kind] = count
+            return
+        if last is None:
+            self._log(f'skipping bad frame ({kind}): {message}')
+        else:
+            self._log(f'skipped {count} bad frame(s) ({kind}) in the last {now - last:.1f} s; '
+                      f'latest: {message}')
+        self._last_logged[kind] = now
+        self._unlogged[kind] = 0

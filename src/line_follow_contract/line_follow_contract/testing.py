@@ -1,13 +1,14 @@
 """
-Test support shared by every package of the workspace.
+Test support shared by every package of the workspace; imported by tests, never auto-loaded.
 
-Loaded automatically by pytest (entry point ``pytest11``) wherever ``line_camera`` is installed:
+A ``conftest.py`` beside the tests turns the isolation on by importing :func:`pytest_configure`
+and the fixtures (a pytest run elsewhere in the environment is left as it is):
 
-* each pytest process takes a ROS domain of its own (a free ``ROS_DOMAIN_ID``, held with a file
-  lock for the life of the process) and discovers only on localhost, bound to loopback, so
-  parallel test runs, a user's live training and CI never cross-talk;
-* :class:`NodeProcess` starts an installed executable (looked up in the ament index the way
-  ``ros2 run`` does) as a separate process, with its output captured to a file;
+* each pytest process, and each test module in it, takes a ROS domain of its own (a free
+  ``ROS_DOMAIN_ID``, held with a file lock) and discovers only on localhost, bound to loopback,
+  so parallel test runs, a user's live training and CI never cross-talk;
+* :class:`NodeProcess` starts an installed executable (:mod:`line_follow_contract.launcher`)
+  with its output captured to a file;
 * :func:`clean_stale_shm` removes the Fast DDS shared-memory files that a killed process left in
   ``/dev/shm`` (the same rule as ``fastdds shm clean``: a segment whose lock nobody holds).
 """
@@ -16,15 +17,13 @@ import fcntl
 import os
 from pathlib import Path
 import random
-import signal
-import subprocess
 import sys
 import tempfile
 import time
 from typing import Callable, Optional, Sequence
 
-from line_camera.dds_environment import confine_to_loopback
-from line_camera.parameters import parameter_text
+from line_follow_contract.dds_environment import confine_to_loopback
+from line_follow_contract.launcher import ChildProcess, ChildSpec
 import pytest
 
 LOCK_DIR = Path(tempfile.gettempdir()) / 'line_follow_dqn_ros_domains'
@@ -73,7 +72,7 @@ def pytest_configure(config) -> None:
 
 
 @pytest.fixture(scope='module', autouse=True)
-def _ros_domain_per_module():
+def ros_domain_per_module():
     """
     Give each test module a fresh ROS domain.
 
@@ -94,7 +93,7 @@ def pytest_report_header(config) -> str:
 def ros_node():
     """Yield an rclpy node in the default context; clean up the graph's leftovers after."""
     import rclpy
-    from line_camera.node_runner import end_node
+    from line_follow_contract.runtime import end_node
 
     rclpy.init()
     node = rclpy.create_node('test_peer')
@@ -128,16 +127,6 @@ def child_processes(pid: int) -> dict:
     return children
 
 
-def find_executable(package: str, executable: str) -> Path:
-    """Return the path of an installed executable as ``ros2 run`` finds it."""
-    from ament_index_python.packages import get_package_prefix
-
-    path = Path(get_package_prefix(package)) / 'lib' / package / executable
-    if not os.access(path, os.X_OK):
-        raise FileNotFoundError(f'no executable {executable!r} in package {package!r}: {path}')
-    return path
-
-
 def clean_stale_shm(shm_dir: Path = SHM_DIR) -> list:
     """Remove Fast DDS shared-memory files whose owner is gone; return the removed names."""
     removed = []
@@ -167,75 +156,22 @@ def clean_stale_shm(shm_dir: Path = SHM_DIR) -> list:
     return removed
 
 
-class NodeProcess:
-    """An installed ROS executable running as a separate process, output captured to a file."""
+class NodeProcess(ChildProcess):
+    """An installed ROS executable started by a test, its output in ``log_dir`` (or a temp dir)."""
 
     def __init__(self, package: str, executable: str, arguments: Sequence[str] = (),
                  parameters: Optional[dict] = None, log_dir: Optional[Path] = None,
                  env: Optional[dict] = None, preexec: Optional[Callable[[], None]] = None):
+        spec = ChildSpec(f'{package}_{executable}', package, executable, dict(parameters or {}),
+                         arguments, remap_node=False)
+        super().__init__(spec, log_dir or tempfile.mkdtemp(prefix='node_logs_'), env,
+                         preexec=preexec)
         self.name = f'{package}/{executable}'
-        command = [str(find_executable(package, executable)), *arguments]
-        if parameters:
-            command.append('--ros-args')
-            for key, value in parameters.items():
-                command += ['-p', f'{key}:={parameter_text(value)}']
-        log_dir = Path(log_dir or tempfile.mkdtemp(prefix='node_logs_'))
-        log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_path = log_dir / f'{package}_{executable}.log'
-        self._log = open(self.log_path, 'wb')
-        self.command = command
-        self.process = subprocess.Popen(
-            command, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            env={**os.environ, 'PYTHONUNBUFFERED': '1', **(env or {})}, start_new_session=True,
-            preexec_fn=preexec)
-
-    @property
-    def pid(self) -> int:
-        """Process id of the node."""
-        return self.process.pid
-
-    def is_running(self) -> bool:
-        """Tell whether the process is still alive."""
-        return self.process.poll() is None
-
-    def output(self) -> str:
-        """Everything the process printed so far."""
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors='replace')
-
-    def wait(self, timeout: float) -> int:
-        """Wait for the process to end and return its exit code."""
-        return self.process.wait(timeout=timeout)
-
-    def interrupt(self) -> None:
-        """Send SIGINT, as a user's Ctrl-C would."""
-        if self.is_running():
-            self.process.send_signal(signal.SIGINT)
 
     def kill(self) -> None:
         """Kill the process with SIGKILL and clean the shared memory it leaves behind."""
-        if self.is_running():
-            self.process.kill()
-            self.process.wait()
+        super().kill()
         clean_stale_shm()
-
-    def stop(self, timeout: float = 10.0) -> Optional[int]:
-        """Stop with SIGINT, escalating to SIGKILL after ``timeout``; return the exit code."""
-        self.interrupt()
-        try:
-            code = self.process.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.kill()
-            code = None
-        self._log.close()
-        return code
-
-    def __enter__(self) -> 'NodeProcess':
-        return self
-
-    def __exit__(self, *exc_info) -> None:
-        self.stop()
 
 
 def wait_for(condition: Callable[[], bool], timeout: float, period: float = 0.05,

@@ -1,7 +1,7 @@
 """The action sets, their REP 103 signs and their mirror images."""
 
-from line_camera.actions import (Action, action_set, ACTION_SETS, mirror_action_index,
-                                 PAPER_ACTIONS)
+from line_follow_contract.actions import (Action, action_set, ACTION_SETS,
+                                          mirror_action_index, PAPER_ACTIONS)
 import pytest
 
 

@@ -2,12 +2,21 @@
 
 import os
 from pathlib import Path
+import signal
+import subprocess
+import sys
 
-from line_camera.dds_environment import confine_to_loopback, LOOPBACK_PROFILE
-from line_camera.testing import NodeProcess, wait_for
+from line_follow_contract.dds_environment import confine_to_loopback, LOOPBACK_PROFILE
+from line_follow_contract.testing import wait_for
 import pytest
 
 LOCALHOST = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+# A node started as every node of the workspace is (run_node prepares the process).
+PROBE_NODE = """
+from line_follow_contract.runtime import run_node
+from rclpy.node import Node
+run_node('loopback_probe', lambda: Node('loopback_probe'), args=[])
+"""
 
 
 def udp_addresses(pid):
@@ -65,10 +74,16 @@ def test_a_profile_in_the_working_directory_is_the_users(tmp_path, monkeypatch):
 def test_localhost_nodes_bind_loopback_only_and_are_discovered(ros_node):
     # LOCALHOST as a user's shell has it: the node's own start-up confines it.
     # Before: 0.0.0.0 on the discovery and user ports and the host's address on another.
-    with NodeProcess('line_camera', 'line_camera',
-                     env={**LOCALHOST, 'FASTRTPS_DEFAULT_PROFILES_FILE': ''}) as process:
-        wait_for(lambda: 'line_camera' in ros_node.get_node_names(), 15.0,
-                 what='discovery of the line_camera node')
+    process = subprocess.Popen([sys.executable, '-c', PROBE_NODE], stdin=subprocess.DEVNULL,
+                               env={**os.environ, **LOCALHOST,
+                                    'FASTRTPS_DEFAULT_PROFILES_FILE': ''})
+    try:
+        wait_for(lambda: 'loopback_probe' in ros_node.get_node_names(), 15.0,
+                 what='discovery of the probe node')
         addresses = udp_addresses(process.pid)
+    finally:
+        process.send_signal(signal.SIGINT)
+        code = process.wait(timeout=10.0)
+    assert code == 0
     assert addresses and all(address.startswith('127.0.0.1:') for address in addresses), \
         addresses

@@ -3,8 +3,9 @@
 import sys
 
 import cv2
-from line_camera.image_conversion import (image_to_mono, image_to_ndarray, image_to_rgb,
-                                          ImageConversionError, ndarray_to_image)
+from line_follow_contract.image_conversion import (image_to_mono, image_to_ndarray,
+                                                   image_to_rgb, ImageConversionError,
+                                                   ndarray_to_image)
 import numpy as np
 import pytest
 from sensor_msgs.msg import Image

@@ -1,8 +1,9 @@
 """
 Fixtures of the ros2cli_compat tests: the reference graph publisher and a demo ament prefix.
 
-Each pytest process works in a ROS domain of its own: the workspace's ``line_camera.testing``
-plugin allocates one when it is installed; without it a domain is derived from the process id.
+Each pytest process works in a ROS domain of its own: the workspace's
+``line_follow_contract.testing`` allocates one (and one per test module) when it is installed;
+without it a domain is derived from the process id.
 """
 
 import os
@@ -13,13 +14,21 @@ import sys
 import pytest
 from ros2cli_support import make_package, read_line, stop, TEST_DIR
 
+try:
+    from line_follow_contract.testing import (isolate_ros_graph,  # noqa: F401
+                                              pytest_report_header, ros_domain_per_module)
+except ImportError:  # the tool tested on its own, without the workspace
+    isolate_ros_graph = None
+
 GRAPH_START_TIMEOUT_S = 20.0
 
 
 def pytest_configure(config) -> None:
-    """Register the ament linter mark; use a process-specific ROS domain without the plugin."""
+    """Register the ament linter mark; isolate the ROS graph of this pytest process."""
     config.addinivalue_line('markers', 'linter: a code style check (ament convention)')
-    if not config.pluginmanager.has_plugin('line_camera_ros_testing'):
+    if isolate_ros_graph is not None:
+        isolate_ros_graph()
+    else:
         os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 

@@ -15,7 +15,7 @@ from ros2cli_support import (EXPECTED_DIR, finish, load_reference, PROJECT_NODES
                              start_ros2)
 import yaml
 
-testing = pytest.importorskip('line_camera.testing')
+testing = pytest.importorskip('line_follow_contract.testing')
 
 GRAPH_PARAMETERS = {'fwmr_sim': {'mode': 'realtime'}}
 GRAPH_NODES = {f'/{name}' for name in PROJECT_NODES}
