@@ -24,7 +24,7 @@ import tempfile
 
 from dqn_agent.config import preset
 from dqn_agent.inprocess import parse_assignment, train_in_process
-from fwmr_sim.track import resolve_track
+from fwmr_sim.track_specs import resolve_track
 from line_error_monitor.evaluation import evaluate, load_controller
 
 

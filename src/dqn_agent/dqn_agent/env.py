@@ -9,7 +9,7 @@ any library sees exactly what the ``train`` node's agent sees.
 from typing import Any
 
 from fwmr_sim.task import LineFollowingTask
-from fwmr_sim.track import resolve_track
+from fwmr_sim.track_specs import resolve_track
 import gymnasium
 from gymnasium import spaces
 from line_camera.actions import action_set

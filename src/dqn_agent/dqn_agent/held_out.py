@@ -81,7 +81,7 @@ class EvaluationRound:
 def evaluate_checkpoint(checkpoint: str | os.PathLike, tracks: list[str],
                         max_steps: int) -> list[TrackOutcome]:
     """Drive the checkpoint's greedy policy one lap on each track; return the outcomes."""
-    from fwmr_sim.track import resolve_track
+    from fwmr_sim.track_specs import resolve_track
     from line_error_monitor.evaluation import evaluate
 
     from .policy import make_controller

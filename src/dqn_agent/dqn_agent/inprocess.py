@@ -19,7 +19,8 @@ from typing import Any, Callable
 
 from fwmr_sim.simulation import SimConfig
 from fwmr_sim.task import LineFollowingTask
-from fwmr_sim.track import resolve_track, TrackError
+from fwmr_sim.track import TrackError
+from fwmr_sim.track_specs import resolve_track
 import yaml
 
 from .agent import LearnerError

@@ -13,7 +13,7 @@ from dqn_agent.config import DqnConfig
 from dqn_agent.inprocess import main, train_in_process
 from dqn_agent.policy import make_controller
 from fwmr_sim.task import LineFollowingTask
-from fwmr_sim.track import resolve_track
+from fwmr_sim.track_specs import resolve_track
 
 
 def quick_config(**overrides) -> DqnConfig:

@@ -34,8 +34,10 @@ import time
 from typing import Dict, Optional, Tuple
 
 from builtin_interfaces.msg import Time
+from fwmr_sim.builtin_tracks import BUILTIN_TRACKS
 from fwmr_sim.simulation import FwmrSimulation, SimConfig
-from fwmr_sim.track import BUILTIN_TRACKS, resolve_track, TrackError
+from fwmr_sim.track import TrackError
+from fwmr_sim.track_specs import resolve_track
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.image_conversion import ndarray_to_image
 from line_camera.node_runner import run_node

@@ -19,10 +19,11 @@ import tempfile
 from typing import Optional, Tuple
 
 from fwmr_sim import robot
+from fwmr_sim.floor_appearance import randomize_floor
 from fwmr_sim.quiet_pybullet import direct_client, pybullet
 from fwmr_sim.rendering import (CameraModel, CameraPose, floor_visual_shape, FloorTexture,
                                 make_renderer, RENDERERS)
-from fwmr_sim.track import randomize_floor, Track
+from fwmr_sim.track import Track
 import numpy as np
 
 GRAVITY = 9.81

@@ -14,9 +14,9 @@ Measured: 0.6 levels, 98.7 % within 16 levels, shift 0.01 px.
 import math
 
 from fwmr_sim import robot
+from fwmr_sim.builtin_tracks import builtin_track
 from fwmr_sim.rendering import FastFloorRenderer
 from fwmr_sim.simulation import FLOOR_GREY, FwmrSimulation, SimConfig
-from fwmr_sim.track import builtin_track
 from line_camera.perception import measure_line, to_gray
 import numpy as np
 import pytest

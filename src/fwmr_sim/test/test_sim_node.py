@@ -10,8 +10,10 @@ import time
 
 from ament_index_python.packages import get_package_share_directory
 from fwmr_sim import sim_node
+from fwmr_sim.builtin_tracks import builtin_track
 from fwmr_sim.sim_node import FwmrSimNode, PARAMETERS
-from fwmr_sim.track import builtin_track, resolve_track, save_track_yaml
+from fwmr_sim.track_specs import resolve_track
+from fwmr_sim.track_yaml import save_track_yaml
 from geometry_msgs.msg import PointStamped, Twist, Vector3
 from line_camera.image_conversion import image_to_rgb
 from line_camera.parameters import load_parameter_file, parameter_defaults

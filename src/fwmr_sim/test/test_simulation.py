@@ -8,8 +8,9 @@ several headings.
 
 import math
 
+from fwmr_sim.builtin_tracks import builtin_track
 from fwmr_sim.simulation import FwmrSimulation, SimConfig
-from fwmr_sim.track import builtin_track, Track
+from fwmr_sim.track import Track
 import numpy as np
 import pytest
 

@@ -2,9 +2,9 @@
 
 import math
 
+from fwmr_sim.builtin_tracks import builtin_track
 from fwmr_sim.simulation import SimConfig
 from fwmr_sim.task import LineFollowingTask
-from fwmr_sim.track import builtin_track
 from line_camera.perception import measure_line, PerceptionConfig, preprocess_state
 import numpy as np
 import pytest

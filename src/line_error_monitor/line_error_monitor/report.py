@@ -7,7 +7,10 @@ Table 4, MSE in m^2 DQN vs VNS, extended with the tracking metrics per track and
 how each one is computed, and the figures), ``results.csv`` (the same numbers, every metric),
 and PNG plots: the signed error over time per controller (the paper's Figure 10a/b), the
 driven trajectories over the track raster (Figure 10c) and, from a training log, the training
-curves (Figure 9).
+curves (Figure 9). ``--suite generalization`` drives the tracks of
+:mod:`line_error_monitor.suite` instead and adds the suite's per-controller summary (completion,
+progress, lap time, px and cross-track errors, the median and worst track) and a figure of the
+per-track outcomes.
 """
 
 import argparse
@@ -19,12 +22,16 @@ import shlex
 import sys
 from typing import Dict, List, Optional, Sequence
 
-from fwmr_sim.track import resolve_track, Track, TrackError
+from fwmr_sim.track import Track, TrackError
+from fwmr_sim.track_specs import resolve_track
 from line_error_monitor.evaluation import (DEFAULT_LOST_PATIENCE, evaluate, EvaluationError,
                                            EvaluationResult, load_controller,
                                            parse_controller_spec)
 from line_error_monitor.statistics import (METRIC_DEFINITIONS, PX_PER_M, SUMMARY_KEYS,
                                            WITHIN_THRESHOLDS_PX)
+from line_error_monitor.suite import (EvaluationTrack, resolve_suite, SUITE_LOST_PATIENCE,
+                                      SUITES, SuiteError, summarize, SUMMARY_COLUMNS,
+                                      track_outcome, TrackOutcome)
 from matplotlib.figure import Figure
 import numpy as np
 
@@ -55,8 +62,10 @@ TABLE_COLUMNS = (
     ('max_abs_error_px', 'max abs px', '.0f'),
     *((f'within_{threshold}px_share', f'<= {threshold} px', '.0%')
       for threshold in WITHIN_THRESHOLDS_PX),
+    ('cross_track_mean_abs_m', 'cross-track MAE m', '.4f'),
     ('cross_track_rmse_m', 'cross-track RMSE m', '.4f'),
     ('cross_track_max_abs_m', 'cross-track max m', '.3f'),
+    ('lap_time_s', 'lap time s', '.1f'),
 )
 
 
@@ -85,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
                              f'(repeatable; default: {" ".join(DEFAULT_TRACKS)})')
     parser.add_argument('--both-directions', action='store_true',
                         help='also drive every track reversed')
+    parser.add_argument('--suite', choices=sorted(SUITES),
+                        help='drive the tracks of this suite instead of --track, and add its '
+                             'summary table and outcome figure')
     parser.add_argument('--steps', type=int, default=DEFAULT_STEPS,
                         help=f'control steps per episode at most (default: {DEFAULT_STEPS})')
     parser.add_argument('--laps', type=int, default=DEFAULT_LAPS,
@@ -92,9 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
                              f'default: {DEFAULT_LAPS})')
     parser.add_argument('--seed', type=int, action='append', dest='seeds', metavar='N',
                         help=f'episode seed (repeatable; default: {DEFAULT_SEEDS[0]})')
-    parser.add_argument('--lost-patience', type=int, default=DEFAULT_LOST_PATIENCE,
+    parser.add_argument('--lost-patience', type=int,
                         help='consecutive frames without the line that end an episode as lost '
-                             f'(default: {DEFAULT_LOST_PATIENCE})')
+                             f'(default: {DEFAULT_LOST_PATIENCE}, with --suite '
+                             f'{SUITE_LOST_PATIENCE})')
     parser.add_argument('--training-log', metavar='EPISODES_CSV',
                         help="the agent's episodes.csv, for Figure 9")
     parser.add_argument('--out', default='report', help='output directory (default: report)')
@@ -204,12 +217,45 @@ def _save(figure: Figure, path: Path) -> None:
     figure.savefig(path, dpi=DPI)
 
 
+def plot_suite(outcomes: Dict[str, List[TrackOutcome]], path: Path) -> None:
+    """The suite's per-track outcomes: progress (lapped or not) and RMSE px per controller."""
+    tracks = [outcome.track for outcome in next(iter(outcomes.values()))]
+    figure = Figure(figsize=(max(10.0, 0.45 * len(tracks)), 8), dpi=DPI)
+    progress_axis, rmse_axis = figure.subplots(2, 1, sharex=True)
+    positions = np.arange(len(tracks))
+    width = 0.8 / len(outcomes)
+    for index, (controller, rows) in enumerate(outcomes.items()):
+        offset = positions - 0.4 + width * (index + 0.5)
+        colour = f'C{index}'
+        lapped = np.array([row.laps_finished == row.episodes for row in rows])
+        share = np.array([row.progress_share for row in rows])
+        progress_axis.bar(offset[lapped], share[lapped], width, color=colour,
+                          label=f'{controller} (lapped)')
+        progress_axis.bar(offset[~lapped], share[~lapped], width, color='white',
+                          edgecolor=colour, hatch='//', label=f'{controller} (not lapped)')
+        rmse_axis.bar(offset, [row.rmse_px for row in rows], width, color=colour,
+                      label=controller)
+    progress_axis.set_ylim(0.0, 1.05)
+    progress_axis.set_ylabel('progress (share of a lap)')
+    progress_axis.set_title('(a) progress per track; hatched: the lap was not finished')
+    progress_axis.legend(loc='lower left', fontsize='small', ncol=2)
+    rmse_axis.set_ylabel('RMSE px')
+    rmse_axis.set_title('(b) RMSE of the image error per track (seen frames)')
+    rmse_axis.legend(loc='upper left', fontsize='small')
+    rmse_axis.set_xticks(positions)
+    rmse_axis.set_xticklabels(tracks, rotation=70, ha='right', fontsize='small')
+    _save(figure, path)
+
+
 def result_row(result: EvaluationResult) -> Dict[str, object]:
     """Return the CSV/table row of one evaluation: identifiers, every metric, episode counts."""
     row = {'track': result.track.name, 'controller': result.controller,
            'track_length_m': result.track.length, 'episodes': len(result.episodes),
            'lost_episodes': result.lost_episodes}
     row.update(result.summary)
+    lap_times = [episode.lap_time_s for episode in result.episodes
+                 if math.isfinite(episode.lap_time_s)]
+    row['lap_time_s'] = float(np.mean(lap_times)) if lap_times else math.nan
     row['wall_time_s'] = result.wall_time_s
     return row
 

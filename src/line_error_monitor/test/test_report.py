@@ -113,7 +113,7 @@ def test_plugin_lookup_and_failures(fake_plugins):
 
 
 def test_follower_progresses_and_parked_robot_does_not(fake_plugins):
-    from fwmr_sim.track import resolve_track
+    from fwmr_sim.track_specs import resolve_track
 
     track = resolve_track('default')
     follower = load_controller('fake_follow')
@@ -138,7 +138,7 @@ def test_follower_progresses_and_parked_robot_does_not(fake_plugins):
 
 
 def test_losing_the_line_ends_the_episode(fake_plugins):
-    from fwmr_sim.track import resolve_track
+    from fwmr_sim.track_specs import resolve_track
 
     result = evaluate(load_controller('fake_spin'), resolve_track('default'), steps=200,
                       lost_patience=3)
@@ -150,7 +150,7 @@ def test_losing_the_line_ends_the_episode(fake_plugins):
 
 
 def test_non_finite_command_is_an_error(fake_plugins):
-    from fwmr_sim.track import resolve_track
+    from fwmr_sim.track_specs import resolve_track
 
     with pytest.raises(EvaluationError, match='non-finite'):
         evaluate(load_controller('fake_nan'), resolve_track('default'), steps=5)
