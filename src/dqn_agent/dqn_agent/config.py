@@ -31,25 +31,15 @@ by training runs on this task; the others follow common DQN practice (CleanRL / 
 a task that is learned in about 10^5 steps.
 """
 
-from dataclasses import asdict, dataclass, field, fields, replace
-import math
+from dataclasses import dataclass
 from typing import Any
+
+from line_follow_contract.settings import ParameterError, setting, Settings
 
 from .numerics import ALL_NAMES
 
-
-class ConfigError(ValueError):
-    """A hyperparameter has a wrong type or a value out of its range."""
-
-
-def _param(default: Any, doc: str, low: float | None = None, high: float | None = None,
-           choices: tuple[str, ...] | None = None) -> Any:
-    """Declare a field with its one-line doc, numeric range or allowed choices."""
-    metadata = {'doc': doc, 'range': None if low is None else (low, high), 'choices': choices}
-    if isinstance(default, list):
-        return field(default_factory=lambda: list(default), metadata=metadata)
-    return field(default=default, metadata=metadata)
-
+# The DQN side's name for a refused setting; every DqnConfig error is one.
+ConfigError = ParameterError
 
 LOSSES = ('mse_half', 'huber')
 ACTION_SET_NAMES = ('paper', 'wide')
@@ -61,174 +51,104 @@ NUMERICS_SETTINGS = ('auto', 'measure') + ALL_NAMES
 RETIRED_PARAMETERS = ('bf16_autocast',)  # the numerics are timed, not read off a flag
 
 
-@dataclass
-class DqnConfig:
+@dataclass(frozen=True)
+class DqnConfig(Settings):
     """
     All hyperparameters of a DQN training run (defaults = the ``default`` preset).
 
-    Field metadata holds each one-line description and range; ``describe(name)`` returns
-    them for ROS parameter descriptors.
+    Frozen and valid by construction; a changed copy comes from ``dataclasses.replace`` or
+    ``DqnConfig.from_values``, which validate it again.
     """
 
-    seed: int = _param(0, 'Seed of network init, exploration, replay sampling and episode '
+    seed: int = setting(0, 'Seed of network init, exploration, replay sampling and episode '
                           'plans: same seed and settings give the same run', 0, 2**31 - 1)
-    total_steps: int = _param(80_000, 'Environment steps to train for (measured: every '
+    total_steps: int = setting(80_000, 'Environment steps to train for (measured: every '
                                       'held-out track lapped, as close to the line as VNS, '
                                       'from 40-45k steps on in 3 of 3 seeds; twice that)',
                               1, 10**9)
-    gamma: float = _param(0.99, 'Discount factor of future rewards', 0.0, 1.0)
-    learning_rate: float = _param(1e-4, 'Adam learning rate', 1e-7, 1.0)
-    adam_eps: float = _param(1.5e-4, 'Adam epsilon (the Rainbow / Dopamine value for DQN on '
+    gamma: float = setting(0.99, 'Discount factor of future rewards', 0.0, 1.0)
+    learning_rate: float = setting(1e-4, 'Adam learning rate', 1e-7, 1.0)
+    adam_eps: float = setting(1.5e-4, 'Adam epsilon (the Rainbow / Dopamine value for DQN on '
                                      'images)', 1e-10, 1.0)
-    batch_size: int = _param(32, "Transitions per update (the paper's batch_size)", 1, 4096)
-    replay_capacity: int = _param(100_000, 'Replay ring size in frames (84x84 uint8: '
+    batch_size: int = setting(32, "Transitions per update (the paper's batch_size)", 1, 4096)
+    replay_capacity: int = setting(100_000, 'Replay ring size in frames (84x84 uint8: '
                                            '7 kB each, 100k = 0.7 GB)', 100, 10**7)
-    learning_starts: int = _param(2_000, 'Environment steps of experience before the first '
+    learning_starts: int = setting(2_000, 'Environment steps of experience before the first '
                                          'update', 0, 10**8)
-    train_frequency: int = _param(4, 'Environment steps per update (one batch per 4 steps)',
+    train_frequency: int = setting(4, 'Environment steps per update (one batch per 4 steps)',
                                   1, 1000)
-    target_update_interval: int = _param(250, 'Updates between copies of the online network '
+    target_update_interval: int = setting(250, 'Updates between copies of the online network '
                                               'into the target network (250 updates = 1000 '
                                               'steps)', 1, 10**7)
-    epsilon_start: float = _param(1.0, 'Exploration probability at step 0', 0.0, 1.0)
-    epsilon_end: float = _param(0.05, 'Exploration probability after the decay', 0.0, 1.0)
-    epsilon_decay_steps: int = _param(20_000, 'Steps of linear decay from epsilon_start to '
+    epsilon_start: float = setting(1.0, 'Exploration probability at step 0', 0.0, 1.0)
+    epsilon_end: float = setting(0.05, 'Exploration probability after the decay', 0.0, 1.0)
+    epsilon_decay_steps: int = setting(20_000, 'Steps of linear decay from epsilon_start to '
                                               'epsilon_end', 1, 10**9)
-    double_dqn: bool = _param(True, 'Double DQN targets: the online network picks the next '
+    double_dqn: bool = setting(True, 'Double DQN targets: the online network picks the next '
                                     'action, the target network values it')
-    loss: str = _param('huber', "TD loss: mse_half = the paper's eq. (6) 1/2 (target - Q)^2, "
+    loss: str = setting('huber', "TD loss: mse_half = the paper's eq. (6) 1/2 (target - Q)^2, "
                                 'huber = smooth L1', choices=LOSSES)
-    max_grad_norm: float = _param(10.0, 'Clip the gradient to this global L2 norm (0 = off)',
+    max_grad_norm: float = setting(10.0, 'Clip the gradient to this global L2 norm (0 = off)',
                                   0.0, 1e6)
-    n_step: int = _param(3, 'Steps of reward summed before bootstrapping (1 = the paper)',
+    n_step: int = setting(3, 'Steps of reward summed before bootstrapping (1 = the paper)',
                          1, 100)
-    frame_stack: int = _param(1, 'Consecutive 84x84 frames given to the network (1 = the '
+    frame_stack: int = setting(1, 'Consecutive 84x84 frames given to the network (1 = the '
                                  'paper)', 1, 16)
-    action_set: str = _param('paper', 'Actions: paper = L0.5 F0.2 R0.5, wide adds '
+    action_set: str = setting('paper', 'Actions: paper = L0.5 F0.2 R0.5, wide adds '
                                       'forward-and-turn actions', choices=ACTION_SET_NAMES)
-    reward: str = _param('precision', 'Reward: paper = Table 2 as written, corrected = '
+    reward: str = setting('precision', 'Reward: paper = Table 2 as written, corrected = '
                                       'turns earn +0.5 only toward the line, precision = '
                                       'also rewards small errors below 80 px',
                          choices=REWARD_NAMES)
-    max_episode_steps: int = _param(1_500, 'Steps after which an episode is truncated (not '
+    max_episode_steps: int = setting(1_500, 'Steps after which an episode is truncated (not '
                                            'terminated)', 1, 10**8)
-    random_start: bool = _param(True, 'Start each episode at a seeded random pose on the line '
+    random_start: bool = setting(True, 'Start each episode at a seeded random pose on the line '
                                       'instead of the track start')
-    mirror_augmentation: bool = _param(True, 'Also learn from horizontally flipped frames with '
+    mirror_augmentation: bool = setting(True, 'Also learn from horizontally flipped frames with '
                                              'left and right swapped (half of every batch)')
-    train_tracks: list[str] = _param(
+    train_tracks: list[str] = setting(
         ['default', 'reversed:default', 'seed:1', 'reversed:seed:1', 'seed:2',
          'reversed:seed:2', 'seed:3', 'reversed:seed:3'],
         "Track specs trained on in turn, one per episode ('default', a built-in name, "
         "'seed:N', a YAML path, each optionally prefixed 'reversed:')")
-    checkpoint_interval: int = _param(10_000, 'Steps between checkpoints (last.pt)', 1, 10**9)
-    eval_interval: int = _param(10_000, 'Steps between held-out evaluations: the greedy policy '
+    checkpoint_interval: int = setting(10_000, 'Steps between checkpoints (last.pt)', 1, 10**9)
+    eval_interval: int = setting(10_000, 'Steps between held-out evaluations: the greedy policy '
                                         'drives one lap of each eval_tracks track in a child '
                                         'process while training goes on (eval.csv; best.pt '
                                         'is the best evaluation); 0 = none', 0, 10**9)
-    eval_tracks: list[str] = _param(
+    eval_tracks: list[str] = setting(
         ['seed:901', 'reversed:seed:902', 'seed:903'],
         'Tracks of the held-out evaluation, never trained on (and not the seed:1001..1003 of '
         'the report, so what selects best.pt is not what reports it)')
-    eval_max_steps: int = _param(3_000, 'Step budget of one held-out lap (a lap of a '
+    eval_max_steps: int = setting(3_000, 'Step budget of one held-out lap (a lap of a '
                                         'procedural track takes 450-700 steps)', 10, 10**6)
-    save_replay: bool = _param(False, 'Store the replay memory in checkpoints (large: '
+    save_replay: bool = setting(False, 'Store the replay memory in checkpoints (large: '
                                       'replay_capacity x 7 kB)')
-    torch_threads: int = _param(1, 'torch intra-op threads (1: leaves the other core to '
+    torch_threads: int = setting(1, 'torch intra-op threads (1: leaves the other core to '
                                    'rendering and the other nodes)', 1, 256)
-    learner: str = _param('process', 'sync = updates inline (deterministic), thread = '
+    learner: str = setting('process', 'sync = updates inline (deterministic), thread = '
                                      'updates in a background thread overlapped with acting, '
                                      'process = in a learner process (shared-memory replay '
                                      'and weights; no GIL shared with acting)',
                           choices=LEARNERS)
-    cpu_affinity: str = _param('auto', 'With learner=process: auto = the learner process runs '
+    cpu_affinity: str = setting('auto', 'With learner=process: auto = the learner process runs '
                                        'on the last torch_threads CPUs and the acting process '
                                        '(with the nodes it starts) on the others, where there '
                                        'are more CPUs than torch_threads; none = the OS '
                                        'places them', choices=CPU_AFFINITIES)
-    numerics: str = _param('auto', 'How the Q-network computes (dtype/layout/first layer, '
+    numerics: str = setting('auto', 'How the Q-network computes (dtype/layout/first layer, '
                                    'see dqn_agent.numerics): auto = the fastest of the '
                                    'candidates timed on this machine (cached per CPU and '
                                    'torch version), measure = time them again now, or one '
                                    'candidate forced', choices=NUMERICS_SETTINGS)
 
-    def validate(self) -> 'DqnConfig':
-        """Raise ConfigError when a value has a wrong type or is out of range."""
-        for spec in fields(self):
-            value = getattr(self, spec.name)
-            _check_type(spec.name, value, spec.type)
-            low_high = spec.metadata['range']
-            if low_high is not None and not low_high[0] <= value <= low_high[1]:
-                raise ConfigError(f'{spec.name}={value!r} is outside [{low_high[0]}, '
-                                  f'{low_high[1]}]')
-            choices = spec.metadata['choices']
-            if choices is not None and value not in choices:
-                raise ConfigError(f'{spec.name}={value!r} is not one of {", ".join(choices)}')
+    def check(self) -> None:
+        """Refuse empty track lists: no track to train on, none to evaluate on."""
         if not self.train_tracks or not all(self.train_tracks):
             raise ConfigError('train_tracks needs at least one non-empty track spec')
         if self.eval_interval and (not self.eval_tracks or not all(self.eval_tracks)):
             raise ConfigError('eval_tracks needs at least one non-empty track spec (or set '
                               'eval_interval to 0)')
-        return self
-
-    def to_ros_parameters(self) -> dict[str, Any]:
-        """Return ``{parameter name: value}`` with the same names as the fields."""
-        return asdict(self)
-
-    @classmethod
-    def from_ros_parameters(cls, values: dict[str, Any],
-                            base: 'DqnConfig | None' = None) -> 'DqnConfig':
-        """Build a validated config from parameter values; names missing keep ``base``'s."""
-        base = base or cls()
-        known = {spec.name: spec for spec in fields(cls)}
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise ConfigError(f'unknown DQN parameter(s): {", ".join(unknown)}')
-        coerced = {name: _coerce(name, value, known[name].type) for name, value in values.items()}
-        return replace(base, **coerced).validate()
-
-
-def _check_type(name: str, value: Any, annotation: Any) -> None:
-    """Raise ConfigError unless ``value`` matches the field annotation."""
-    if annotation in (int, 'int'):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif annotation in (float, 'float'):
-        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
-              and math.isfinite(value))
-    elif annotation in (bool, 'bool'):
-        ok = isinstance(value, bool)
-    elif annotation in (str, 'str'):
-        ok = isinstance(value, str)
-    else:
-        ok = isinstance(value, list) and all(isinstance(item, str) for item in value)
-    if not ok:
-        raise ConfigError(f'{name}={value!r} has the wrong type (expected {annotation})')
-
-
-def _coerce(name: str, value: Any, annotation: Any) -> Any:
-    """Convert what ROS hands over (ints for floats, tuples for lists) to the field type."""
-    if annotation in (float, 'float') and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(value, tuple):
-        return list(value)
-    _check_type(name, value, annotation)
-    return value
-
-
-def describe(name: str) -> tuple[str, tuple[float, float] | None]:
-    """Return ``(description, (low, high) or None)`` of a field, for ParameterDescriptors."""
-    for spec in fields(DqnConfig):
-        if spec.name == name:
-            doc = spec.metadata['doc']
-            if spec.metadata['choices']:
-                doc = f'{doc} [{"|".join(spec.metadata["choices"])}]'
-            return doc, spec.metadata['range']
-    raise KeyError(f'no DQN parameter named {name!r}')
-
-
-def parameter_names() -> list[str]:
-    """Names of every hyperparameter, in declaration order."""
-    return [spec.name for spec in fields(DqnConfig)]
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -252,4 +172,4 @@ def preset(name: str, **overrides: Any) -> DqnConfig:
     """Return the named preset with ``overrides`` applied, validated."""
     if name not in PRESETS:
         raise ConfigError(f'unknown preset {name!r}; choose one of {", ".join(PRESETS)}')
-    return DqnConfig.from_ros_parameters({**PRESETS[name], **overrides})
+    return DqnConfig.from_values({**PRESETS[name], **overrides})

@@ -12,7 +12,7 @@ from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track_specs import resolve_track
 import gymnasium
 from gymnasium import spaces
-from line_camera.actions import action_set
+from line_follow_contract.actions import action_set
 import numpy as np
 
 from .config import DqnConfig
@@ -38,7 +38,7 @@ class LineFollowingEnv(gymnasium.Env):
     def __init__(self, track: Any = 'default', config: DqnConfig | None = None,
                  sim_config: Any | None = None, perception_config: Any | None = None,
                  render_mode: str | None = None) -> None:
-        self.config = (config or DqnConfig()).validate()
+        self.config = config or DqnConfig()
         if render_mode is not None and render_mode not in self.metadata['render_modes']:
             raise ValueError(f'render_mode {render_mode!r} is not one of '
                              f'{self.metadata["render_modes"]}')

@@ -21,12 +21,14 @@ from fwmr_sim.simulation import SimConfig
 from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track import TrackError
 from fwmr_sim.track_specs import resolve_track
+from line_follow_contract.settings import parameter_names
 import yaml
 
-from .agent import LearnerError
 from .checkpoint import CheckpointError
-from .config import ConfigError, DqnConfig, parameter_names, preset, PRESETS
-from .training import load_run_config, RESUME_OVERRIDABLE, TrainingError, TrainingSession
+from .config import ConfigError, DqnConfig, preset, PRESETS
+from .run_dir import choose_run_dir, load_run_config, TrainingError
+from .schedules import LearnerError
+from .training import RESUME_OVERRIDABLE, TrainingSession
 
 
 @dataclass(frozen=True)
@@ -116,9 +118,9 @@ def train_in_process(config: DqnConfig, run_dir: str | Path, resume: bool = Fals
 def parse_assignment(text: str) -> tuple[str, Any]:
     """Parse ``NAME=VALUE`` (VALUE in YAML, as ``-p`` reads it) for a DQN parameter."""
     name, separator, value = text.partition('=')
-    if not separator or name not in parameter_names():
+    if not separator or name not in parameter_names(DqnConfig):
         raise ConfigError(f'--set {text!r}: expected NAME=VALUE with NAME one of '
-                          f'{", ".join(parameter_names())}')
+                          f'{", ".join(parameter_names(DqnConfig))}')
     return name, yaml.safe_load(value)
 
 
@@ -164,10 +166,10 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f'a resumed run keeps its settings; only '
                                   f'{", ".join(RESUME_OVERRIDABLE)} may change, not '
                                   f'{", ".join(fixed)}')
-            config = DqnConfig.from_ros_parameters(overrides, base=base)
+            config = DqnConfig.from_values(overrides, base=base)
         else:
             config = preset(args.preset, **overrides)
-        run_dir = args.run_dir or Path('runs') / time.strftime('inprocess-%Y%m%d-%H%M%S')
+        run_dir = choose_run_dir(args.run_dir, prefix='inprocess-')
         summary = train_in_process(
             config, run_dir, resume=args.resume,
             sim_config=SimConfig(renderer=args.renderer), time_limit_s=args.time_limit,

@@ -32,22 +32,20 @@ from pathlib import Path
 import time
 from typing import Any, Callable
 
-from line_camera.actions import Action, action_set
+from line_follow_contract.actions import Action, action_set
 import numpy as np
 
 from .agent import DqnAgent
-from .checkpoint import (check_compatible, CheckpointError, load_checkpoint,
-                         remove_stale_temporaries, save_checkpoint)
-from .config import ConfigError, DqnConfig, RETIRED_PARAMETERS
+from .checkpoint import check_compatible, CheckpointError, load_checkpoint, save_checkpoint
+from .config import DqnConfig
 from .held_out import EVAL_CSV_COLUMNS, EvaluationRound, HeldOutEvaluator
 from .reward import EpisodeRules
+from .run_dir import BEST_CHECKPOINT, LAST_CHECKPOINT, open_run_dir
 
 CSV_COLUMNS = ('episode', 'total_steps', 'n_step', 'reward', 'average_reward', 'forward_share',
                'progress_m', 'laps', 'terminated', 'truncated', 'epsilon', 'loss', 'wall_time_s')
 AVERAGE_WINDOW = 100
 HEALTH_WINDOW = 20
-LAST_CHECKPOINT = 'last.pt'
-BEST_CHECKPOINT = 'best.pt'
 # How this run's networks compute and the timings that chose it (dqn_agent.calibration).
 NUMERICS_FILE = 'numerics.json'
 # Fields that may differ between a run and its resumption: they do not change what is learned.
@@ -57,10 +55,6 @@ EVAL_DIR = 'eval'
 EVAL_CSV = 'eval.csv'
 # At the end of a run, how long ``finish_evaluation`` waits for the one still running.
 FINAL_EVALUATION_TIMEOUT_S = 600.0
-
-
-class TrainingError(RuntimeError):
-    """A run directory cannot be used as asked (a finished run in the way, nothing to resume)."""
 
 
 @dataclass(frozen=True)
@@ -121,17 +115,6 @@ class _Episode:
     laps: float = math.nan
 
 
-def load_run_config(run_dir: str | os.PathLike) -> DqnConfig:
-    """Return the config a run directory's last checkpoint was trained with."""
-    path = Path(run_dir) / LAST_CHECKPOINT
-    saved = load_checkpoint(path)['config']
-    try:
-        return DqnConfig.from_ros_parameters(
-            {name: value for name, value in saved.items() if name not in RETIRED_PARAMETERS})
-    except ConfigError as error:
-        raise CheckpointError(f'checkpoint {path} holds an unusable config: {error}') from None
-
-
 def episode_seed(config: DqnConfig, episode: int) -> int:
     """Return the reset seed of ``episode``: a fixed function of the run seed."""
     # 31 bits: the simulator takes seeds as non-negative int32 ROS parameters.
@@ -150,24 +133,11 @@ class TrainingSession:
     def __init__(self, config: DqnConfig, run_dir: str | os.PathLike, resume: bool = False,
                  device: str = 'cpu', tensorboard: bool = True,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        self.config = config.validate()
-        self.run_dir = Path(run_dir)
+        self.config = config
+        self.run_dir = open_run_dir(run_dir, resume)
         self.actions: tuple[Action, ...] = tuple(action_set(config.action_set))
         self.rules = EpisodeRules(config.reward, self.actions, config.max_episode_steps)
         self._clock = clock
-        last = self.run_dir / LAST_CHECKPOINT
-        if resume and not last.is_file():
-            raise TrainingError(f'nothing to resume: {last} does not exist')
-        if not resume and last.exists():
-            raise TrainingError(f'{self.run_dir} already holds a run ({last}); resume it or '
-                                'choose another run directory')
-        try:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise TrainingError(f'cannot use {self.run_dir} as the run directory: '
-                                f'{error.strerror}') from None
-        for checkpoint in (last, self.run_dir / BEST_CHECKPOINT):
-            remove_stale_temporaries(checkpoint)
         self.agent = DqnAgent(config, len(self.actions), device=device)
         (self.run_dir / NUMERICS_FILE).write_text(json.dumps(
             {role: choice.to_dict() for role, choice in self.agent.numerics.items()},
@@ -184,7 +154,7 @@ class TrainingSession:
         self._notices: list[str] = []
         if resume:
             try:
-                self._restore(last)
+                self._restore(self.run_dir / LAST_CHECKPOINT)
             except BaseException:
                 self.agent.close()
                 raise
@@ -451,7 +421,7 @@ class TrainingSession:
     def _payload(self) -> dict:
         """Return a checkpoint of the session as it is now."""
         return {
-            'config': self.config.to_ros_parameters(),
+            'config': self.config.values(),
             'actions': [[action.name, action.linear_x, action.angular_z]
                         for action in self.actions],
             'network': {'in_channels': self.config.frame_stack, 'n_actions': len(self.actions),
@@ -477,7 +447,7 @@ class TrainingSession:
         check_compatible(payload, path, [action.name for action in self.actions],
                          self.config.frame_stack)
         saved = payload['config']
-        differing = [name for name, value in self.config.to_ros_parameters().items()
+        differing = [name for name, value in self.config.values().items()
                      if name not in RESUME_OVERRIDABLE and saved.get(name) != value]
         if differing:
             raise CheckpointError(

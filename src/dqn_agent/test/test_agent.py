@@ -5,10 +5,11 @@ import os
 import signal
 import threading
 
-from dqn_agent.agent import DqnAgent, LearnerError, linear_epsilon, mirror_map_of
+from dqn_agent.agent import DqnAgent, linear_epsilon, mirror_map_of
 from dqn_agent.config import DqnConfig
 from dqn_agent.cpu_placement import process_cpus, thread_cpu_sets
 from dqn_agent.numerics import BASELINE
+from dqn_agent.schedules import LearnerError
 import numpy as np
 import pytest
 import torch
@@ -20,7 +21,7 @@ def small_config(**overrides) -> DqnConfig:
               'train_frequency': 4, 'target_update_interval': 10, 'epsilon_decay_steps': 500,
               'learner': 'sync', 'mirror_augmentation': False}
     values.update(overrides)
-    return DqnConfig(**values).validate()
+    return DqnConfig(**values)
 
 
 class ToyTask:
@@ -100,7 +101,7 @@ def test_first_update_uses_the_documented_target(double_dqn):
                           learning_starts=10**6, batch_size=32, numerics=BASELINE.name)
     with DqnAgent(config, 3) as agent:
         run(agent, ToyTask(5), 300)
-        learner = agent._learner
+        learner = agent._schedule.learner
         with torch.no_grad():
             for parameter in learner.target.parameters():  # target != online
                 parameter.add_(0.01 * torch.randn_like(parameter))
@@ -144,14 +145,14 @@ def test_updates_leave_no_subnormal_moment_estimates():
         with DqnAgent(config, 3) as agent:
             fill_terminal_transitions(agent, 20, reward=1.0)
             agent.update()
-            moments = [value for state in agent._learner.optimizer.state.values()
+            moments = [value for state in agent._schedule.learner.optimizer.state.values()
                        for name, value in state.items() if name.startswith('exp_avg')]
             for moment in moments:
                 moment.view(torch.int32).fill_(SUBNORMAL_BITS)
             counts['before'] = subnormal_count(moments)
             agent.update()
             counts['no gradient'] = sum(int((parameter.grad == 0).sum())
-                                        for parameter in agent._learner.net.parameters())
+                                        for parameter in agent._schedule.learner.net.parameters())
             counts['after'] = subnormal_count(moments)
 
     thread = threading.Thread(target=train_with_subnormal_moments)
@@ -165,7 +166,7 @@ def test_target_network_copied_every_n_updates():
     config = small_config(learning_starts=10**6, target_update_interval=3, n_step=1)
     with DqnAgent(config, 3) as agent:
         fill_terminal_transitions(agent, 20, reward=1.0)
-        learner = agent._learner
+        learner = agent._schedule.learner
         initial = copy.deepcopy(learner.target.state_dict())
         for count in range(1, 7):
             agent.update()
@@ -183,7 +184,7 @@ def test_mirror_augmentation_flips_frames_and_swaps_left_and_right():
     assert mirror_map_of('paper') == [2, 1, 0]
     with DqnAgent(config, 3) as agent:
         run(agent, ToyTask(2), 300)
-        learner = agent._learner
+        learner = agent._schedule.learner
         batch = copy.deepcopy(agent.replay).sample(64)
         rng_state = learner.mirror_rng.bit_generator.state
         flips = np.random.default_rng()
@@ -306,7 +307,7 @@ def test_the_learner_process_ignores_the_signals_the_trainer_handles():
 
 
 def test_without_enough_shared_memory_the_learner_runs_in_a_thread(monkeypatch):
-    monkeypatch.setattr('dqn_agent.agent._shared_memory_free', lambda: 1 << 20)
+    monkeypatch.setattr('dqn_agent.learner_placement.shared_memory_free', lambda: 1 << 20)
     with pytest.warns(UserWarning, match='shared memory'):
         agent = DqnAgent(small_config(learner='process'), 3)
     with agent:

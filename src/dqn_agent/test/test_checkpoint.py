@@ -140,13 +140,12 @@ def test_crafted_but_loadable_checkpoints_are_a_clear_error(tmp_path, change, me
 
 
 def test_action_limits_are_the_largest_a_simulator_accepts():
-    from dataclasses import fields
-
     from fwmr_sim.simulation import SimConfig
+    from line_follow_contract.settings import parameter_table
 
-    ranges = {field.name: field.metadata['range'] for field in fields(SimConfig)}
-    assert ranges['max_linear_speed'][1] == MAX_LINEAR_X
-    assert ranges['max_angular_speed'][1] == MAX_ANGULAR_Z
+    table = parameter_table(SimConfig)
+    assert table['max_linear_speed'].bounds[1] == MAX_LINEAR_X
+    assert table['max_angular_speed'].bounds[1] == MAX_ANGULAR_Z
 
 
 def test_stale_temporary_files_are_removed(tmp_path):

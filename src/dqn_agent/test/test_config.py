@@ -1,10 +1,10 @@
 """DqnConfig: YAML file equals the defaults, ROS parameter mapping, presets, validation."""
 
-from dataclasses import fields
+from dataclasses import FrozenInstanceError, replace
 from pathlib import Path
 
-from dqn_agent.config import (ConfigError, describe, DqnConfig, parameter_names, preset,
-                              PRESETS)
+from dqn_agent.config import ConfigError, DqnConfig, preset, PRESETS
+from line_follow_contract.settings import parameter_names, parameter_table
 import pytest
 import yaml
 
@@ -14,30 +14,36 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / 'config'
 def test_train_yaml_equals_the_dataclass_defaults():
     document = yaml.safe_load((CONFIG_DIR / 'train.yaml').read_text())
     assert list(document) == ['dqn_agent']
-    assert document['dqn_agent']['ros__parameters'] == DqnConfig().to_ros_parameters()
+    assert document['dqn_agent']['ros__parameters'] == DqnConfig().values()
 
 
 def test_ros_parameters_round_trip_with_the_same_names():
     config = preset('paper', seed=5)
-    values = config.to_ros_parameters()
-    assert list(values) == parameter_names() == [spec.name for spec in fields(DqnConfig)]
-    assert DqnConfig.from_ros_parameters(values) == config
+    values = config.values()
+    assert list(values) == parameter_names(DqnConfig)
+    assert DqnConfig.from_values(values) == config
     # ROS gives ints for float parameters written without a point, tuples for arrays
-    coerced = DqnConfig.from_ros_parameters({'gamma': 1, 'train_tracks': ('seed:4',)})
+    coerced = DqnConfig.from_values({'gamma': 1, 'train_tracks': ('seed:4',)})
     assert coerced.gamma == 1.0 and isinstance(coerced.gamma, float)
     assert coerced.train_tracks == ['seed:4']
 
 
+def test_a_config_is_frozen_and_a_changed_copy_is_validated_again():
+    config = DqnConfig()
+    with pytest.raises(FrozenInstanceError):
+        config.gamma = 0.5
+    assert replace(config, gamma=0.5).gamma == 0.5
+    with pytest.raises(ConfigError, match='gamma'):
+        replace(config, gamma=2.0)
+
+
 def test_every_parameter_is_described_with_a_range_or_choices():
-    for spec in fields(DqnConfig):
-        description, bounds = describe(spec.name)
-        assert len(description) > 15, spec.name
-        if spec.type in (int, float):
-            assert bounds is not None and bounds[0] <= getattr(DqnConfig(), spec.name) \
-                <= bounds[1], spec.name
-    assert '[mse_half|huber]' in describe('loss')[0]
-    with pytest.raises(KeyError):
-        describe('nope')
+    defaults = DqnConfig()
+    for name, spec in parameter_table(DqnConfig).items():
+        assert len(spec.description) > 15, name
+        if isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool):
+            assert spec.bounds[0] <= getattr(defaults, name) <= spec.bounds[1], name
+    assert '(one of: mse_half, huber)' in parameter_table(DqnConfig)['loss'].full_description
 
 
 def test_presets():
@@ -58,10 +64,10 @@ def test_presets():
     ({'loss': 'l1'}, 'not one of'),
     ({'batch_size': 2.5}, 'wrong type'),
     ({'double_dqn': 1}, 'wrong type'),
-    ({'learning_rate': float('nan')}, 'wrong type'),
+    ({'learning_rate': float('nan')}, 'not a finite number'),
     ({'train_tracks': []}, 'at least one'),
-    ({'replay': 3}, 'unknown DQN parameter'),
+    ({'replay': 3}, 'unknown DqnConfig parameter'),
 ])
 def test_bad_values_are_refused_clearly(values, message):
     with pytest.raises(ConfigError, match=message):
-        DqnConfig.from_ros_parameters(values)
+        DqnConfig.from_values(values)

@@ -102,9 +102,9 @@ def test_a_forced_setting_is_used_without_timing():
 
 def test_the_numerics_parameter_accepts_auto_measure_and_each_candidate_only():
     for name in ('auto', 'measure') + ALL_NAMES:
-        assert DqnConfig(numerics=name).validate().numerics == name
+        assert DqnConfig(numerics=name).numerics == name
     with pytest.raises(ConfigError, match='numerics'):
-        DqnConfig(numerics='fp16/contiguous/direct').validate()
+        DqnConfig(numerics='fp16/contiguous/direct')
 
 
 def test_real_timings_cover_every_candidate_and_the_run_directory_records_them(tmp_path):

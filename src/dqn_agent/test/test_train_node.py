@@ -5,9 +5,11 @@ from pathlib import Path
 import signal
 from types import SimpleNamespace
 
-from dqn_agent.config import DqnConfig, parameter_names
-from dqn_agent.train_node import (_failure, _parse_arguments, _signal_stop, ERROR_LOG,
-                                  graph_children, main, NODE_PARAMETERS, ProgressBar)
+from dqn_agent.config import DqnConfig
+from dqn_agent.progress_bar import ProgressBar
+from dqn_agent.train_cli import _failure, _parse_arguments, _signal_stop, ERROR_LOG, main
+from dqn_agent.train_graph import graph_children
+from dqn_agent.train_node import NODE_PARAMETERS
 import pytest
 
 
@@ -51,7 +53,7 @@ def test_help_lists_every_hyperparameter_and_node_parameter(capsys):
         main(['train', '--help'])
     assert exit_info.value.code == 0
     text = capsys.readouterr().out
-    for name in [*parameter_names(), *NODE_PARAMETERS]:
+    for name in [*parameter_names(DqnConfig), *NODE_PARAMETERS]:
         assert f'\n  {name} = ' in text, name
     assert "\n  numerics = 'auto': " in text
 

@@ -26,7 +26,7 @@ working directory unless the node was started with ``allow_any_track_path:=true`
 """
 
 from collections import OrderedDict
-from dataclasses import fields
+from dataclasses import dataclass
 import math
 import sys
 import threading
@@ -39,9 +39,10 @@ from fwmr_sim.simulation import FwmrSimulation, SimConfig
 from fwmr_sim.track import TrackError
 from fwmr_sim.track_specs import resolve_track
 from geometry_msgs.msg import PointStamped, Twist
-from line_camera.image_conversion import ndarray_to_image
-from line_camera.node_runner import run_node
-from line_camera.parameters import declare_parameters
+from line_follow_contract.image_conversion import ndarray_to_image
+from line_follow_contract.parameters import declare
+from line_follow_contract.runtime import run_node
+from line_follow_contract.settings import parameter_table, setting, Settings
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -72,37 +73,32 @@ WARNING_THROTTLE_S = 5.0
 SIMULATION_CACHE_SIZE = 8
 
 
-def _sim_parameters() -> Dict[str, tuple]:
-    """Return the parameter table of every ``SimConfig`` field (same names and defaults)."""
-    table = {}
-    for item in fields(SimConfig):
-        description = item.metadata['description']
-        if item.metadata['choices']:
-            description += ' (one of: ' + ', '.join(item.metadata['choices']) + ')'
-        table[item.name] = (item.default, description, item.metadata['range'])
-    return table
+@dataclass(frozen=True)
+class SimNodeSettings(Settings):
+    """The node's own settings; the simulation's are ``SimConfig``."""
 
-
-# name: (default, description, (low, high) or None)
-PARAMETERS = {
-    'track': ('default', 'track: a built-in name (' + ', '.join(BUILTIN_TRACKS) + '), seed:N '
-              '(procedural) or a map_server-style track YAML path; prefix reversed: to drive '
-              'it the other way', None),
-    'mode': ('lockstep', "'lockstep': each /cmd_vel advances one control period; 'realtime': "
-             'a wall-clock timer steps with the latest command', None),
-    'reset_pose': ('start', "where episodes start: 'start' (the track's start pose) or "
-                   "'random' (a seeded random pose on the line)", None),
-    'cmd_timeout': (0.5, 'realtime: a command older than this (s, wall clock) stops the robot',
-                    (0.01, 60.0)),
-    'lockstep_republish_period': (
+    track: str = setting(
+        'default', 'track: a built-in name (' + ', '.join(BUILTIN_TRACKS) + '), seed:N '
+        '(procedural) or a map_server-style track YAML path; prefix reversed: to drive it the '
+        'other way')
+    mode: str = setting(
+        'lockstep', "'lockstep': each /cmd_vel advances one control period; 'realtime': a "
+        'wall-clock timer steps with the latest command', choices=MODES)
+    reset_pose: str = setting(
+        'start', "where episodes start: 'start' (the track's start pose) or 'random' (a seeded "
+        'random pose on the line)', choices=RESET_POSES)
+    cmd_timeout: float = setting(
+        0.5, 'realtime: a command older than this (s, wall clock) stops the robot', 0.01, 60.0)
+    lockstep_republish_period: float = setting(
         0.5, 'lockstep: with no command for this long (s, wall clock) the last frame and its '
-        'messages are published again with the same stamp', (0.05, 60.0)),
-    'allow_any_track_path': (
+        'messages are published again with the same stamp', 0.05, 60.0)
+    allow_any_track_path: bool = setting(
         False, 'let a track set at run time name files anywhere (absolute paths, ..); off, its '
         "YAML must lie in the working directory and its image in the YAML's folder, so that "
-        'a peer cannot probe which files exist', None),
-    **_sim_parameters(),
-}
+        'a peer cannot probe which files exist')
+
+
+PARAMETERS = parameter_table(SimNodeSettings, SimConfig)
 
 
 def stamp_of(seconds: float) -> Time:
@@ -142,19 +138,14 @@ class FwmrSimNode(Node):
         self._simulations: Dict[str, FwmrSimulation] = OrderedDict()
         self._simulations_lock = threading.Lock()
         self.sim = self._next_simulation = None
-        values = declare_parameters(self, PARAMETERS)
-        for name, choices in (('mode', MODES), ('reset_pose', RESET_POSES)):
-            if values[name] not in choices:
-                raise ValueError(f'parameter {name} = {values[name]!r}; expected one of '
-                                 f'{", ".join(choices)}')
-        self.mode = values['mode']
-        self.reset_pose = values['reset_pose']
-        self._cmd_timeout = values['cmd_timeout']
-        self._republish_period = values['lockstep_republish_period']
-        self._config = SimConfig(**{item.name: values[item.name] for item in fields(SimConfig)})
-        config = self._config
-        self._confined = not values['allow_any_track_path']
-        self.sim = self._use_next(values['track'], confined=False)
+        settings = declare(self, SimNodeSettings)
+        self.mode = settings.mode
+        self.reset_pose = settings.reset_pose
+        self._cmd_timeout = settings.cmd_timeout
+        self._republish_period = settings.lockstep_republish_period
+        config = self._config = declare(self, SimConfig)
+        self._confined = not settings.allow_any_track_path
+        self.sim = self._use_next(settings.track, confined=False)
         track = self.sim.track
         self._next_seed: Optional[int] = None
         # Stamps keep increasing across episodes (the sim time restarts at 0 on reset), so

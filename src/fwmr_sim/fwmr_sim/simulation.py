@@ -13,7 +13,7 @@ Everything that is random (the start pose, the floor's appearance) comes from on
 same seed and same commands give a bit-identical trajectory.
 """
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 import math
 import tempfile
 from typing import Optional, Tuple
@@ -24,6 +24,7 @@ from fwmr_sim.quiet_pybullet import direct_client, pybullet
 from fwmr_sim.rendering import (CameraModel, CameraPose, floor_visual_shape, FloorTexture,
                                 make_renderer, RENDERERS)
 from fwmr_sim.track import Track
+from line_follow_contract.settings import ParameterError, setting, Settings
 import numpy as np
 
 GRAVITY = 9.81
@@ -38,71 +39,57 @@ LINE_GREY = 25
 FLOOR_MARGIN = 0.75
 
 
-def _parameter(default, description: str, low=None, high=None, choices=None):
-    """Declare a config field with what a ROS parameter descriptor needs."""
-    return field(default=default, metadata={
-        'description': description, 'range': None if low is None else (low, high),
-        'choices': choices})
-
-
 @dataclass(frozen=True)
-class SimConfig:
+class SimConfig(Settings):
     """
     Every setting of the simulator (1:1 with the ``fwmr_sim`` node's parameters).
 
-    Field metadata holds each setting's description and valid range, from which the node
-    declares its parameters; construction raises ``ValueError`` for a value out of range.
+    Construction raises ``ParameterError`` (a ``ValueError``) for a value of a wrong type, out
+    of range, or a combination that cannot work.
     """
 
-    control_period: float = _parameter(
+    control_period: float = setting(
         0.1, 'simulated seconds advanced by one control step (one /cmd_vel in lockstep)',
         0.01, 1.0)
-    physics_rate: float = _parameter(
+    physics_rate: float = setting(
         50.0, 'physics rate in Hz; a control step takes round(control_period * physics_rate) '
         'equal substeps', 20.0, 1000.0)
-    max_linear_speed: float = _parameter(
+    max_linear_speed: float = setting(
         0.5, 'commands are clipped to +- this forward speed (m/s)', 0.0, 2.0)
-    max_angular_speed: float = _parameter(
+    max_angular_speed: float = setting(
         2.0, 'commands are clipped to +- this turn rate (rad/s)', 0.0, 10.0)
-    renderer: str = _parameter(
+    renderer: str = setting(
         'fast', "camera renderer: 'fast' (exact floor homography, ~0.15 ms) or 'tiny' "
         '(PyBullet TinyRenderer, ~45 ms)', choices=RENDERERS)
-    image_width: int = _parameter(480, 'camera image width in pixels', 16, 1920)
-    image_height: int = _parameter(360, 'camera image height in pixels', 16, 1440)
-    camera_forward: float = _parameter(
+    image_width: int = setting(480, 'camera image width in pixels', 16, 1920)
+    image_height: int = setting(360, 'camera image height in pixels', 16, 1440)
+    camera_forward: float = setting(
         0.10, 'camera optical centre ahead of base_link (m)', 0.08, 0.5)
-    camera_height: float = _parameter(
+    camera_height: float = setting(
         0.20, 'camera optical centre above the floor (m)', 0.05, 1.0)
-    camera_tilt: float = _parameter(
+    camera_tilt: float = setting(
         0.96, 'camera pitch below the horizon (rad)', 0.1, 1.5708)
-    camera_vertical_fov: float = _parameter(
+    camera_vertical_fov: float = setting(
         0.96, 'camera vertical field of view (rad); square pixels', 0.1, 2.5)
-    floor_resolution: float = _parameter(
+    floor_resolution: float = setting(
         0.002, 'metres per pixel of the floor raster the camera sees', 0.0005, 0.02)
-    randomize_floor: bool = _parameter(
+    randomize_floor: bool = setting(
         False, 'give the floor a new random appearance (brightness, noise, line shade) at '
         "every reset; renderer 'fast' only")
-    seed: int = _parameter(
+    seed: int = setting(
         0, 'seed of the random start poses and floor appearances', 0, 2**31 - 1)
-    start_lateral_noise: float = _parameter(
+    start_lateral_noise: float = setting(
         0.02, 'a random start lies up to this far (m) beside the centreline', 0.0, 0.2)
-    start_yaw_noise: float = _parameter(
+    start_yaw_noise: float = setting(
         0.15, "a random start's heading is up to this far (rad) off the line's", 0.0, 1.0)
 
-    def __post_init__(self):
-        """Reject out-of-range settings, impossible combinations, a camera seeing the horizon."""
-        for item in fields(self):
-            value = getattr(self, item.name)
-            limits, choices = item.metadata['range'], item.metadata['choices']
-            if limits is not None and not limits[0] <= value <= limits[1]:
-                raise ValueError(f'{item.name} = {value} is outside [{limits[0]}, {limits[1]}]')
-            if choices is not None and value not in choices:
-                raise ValueError(f'{item.name} = {value!r}; expected one of {", ".join(choices)}')
+    def check(self) -> None:
+        """Reject a randomized floor with TinyRenderer, a camera that sees the horizon."""
         if self.randomize_floor and self.renderer != 'fast':
-            raise ValueError("randomize_floor needs renderer 'fast': PyBullet's TinyRenderer "
-                             'keeps drawing the first texture it was given')
+            raise ParameterError("randomize_floor needs renderer 'fast': PyBullet's "
+                                 'TinyRenderer keeps drawing the first texture it was given')
         if self.camera_tilt - self.camera_vertical_fov / 2.0 < MIN_TOP_ROW_DEPRESSION:
-            raise ValueError(
+            raise ParameterError(
                 f'camera_tilt {self.camera_tilt:.3f} rad with camera_vertical_fov '
                 f'{self.camera_vertical_fov:.3f} rad would see the horizon: keep '
                 f'camera_tilt - camera_vertical_fov / 2 >= {MIN_TOP_ROW_DEPRESSION:.3f} rad')

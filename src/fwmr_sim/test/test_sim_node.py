@@ -15,8 +15,8 @@ from fwmr_sim.sim_node import FwmrSimNode, PARAMETERS
 from fwmr_sim.track_specs import resolve_track
 from fwmr_sim.track_yaml import save_track_yaml
 from geometry_msgs.msg import PointStamped, Twist, Vector3
-from line_camera.image_conversion import image_to_rgb
-from line_camera.parameters import load_parameter_file, parameter_defaults
+from line_follow_contract.image_conversion import image_to_rgb
+from line_follow_contract.settings import load_parameter_file, parameter_defaults
 from nav_msgs.msg import Odometry
 import pytest
 from rcl_interfaces.srv import SetParameters
@@ -183,13 +183,13 @@ def test_parameter_yaml_equals_the_declared_defaults():
     assert load_parameter_file(path, 'fwmr_sim') == parameter_defaults(PARAMETERS)
     node = FwmrSimNode()
     try:
-        for name, (default, description, bounds) in PARAMETERS.items():
-            assert node.get_parameter(name).value == default
+        for name, spec in PARAMETERS.items():
+            assert node.get_parameter(name).value == spec.default
             descriptor = node.describe_parameters([name])[0]
-            assert descriptor.description == description
-            if bounds is not None:
+            assert descriptor.description == spec.full_description
+            if spec.bounds is not None:
                 ranges = descriptor.floating_point_range or descriptor.integer_range
-                assert (ranges[0].from_value, ranges[0].to_value) == pytest.approx(bounds)
+                assert (ranges[0].from_value, ranges[0].to_value) == pytest.approx(spec.bounds)
     finally:
         node.destroy_node()
 

@@ -42,55 +42,49 @@ import math
 from typing import Optional, Tuple
 
 import cv2
+from line_follow_contract.settings import ParameterError, setting, Settings
 import numpy as np
 
 THRESHOLD_METHODS = ('otsu', 'fixed')
+# Side of the square DQN state by default (the paper's 84 x 84).
+STATE_SIZE = 84
 
 
 @dataclass(frozen=True)
-class PerceptionConfig:
-    """
-    Settings of the line detection and of the DQN state.
+class PerceptionConfig(Settings):
+    """Settings of the line detection and of the DQN state (1:1 with line_camera's parameters)."""
 
-    ``threshold``: ``'otsu'`` or ``'fixed'`` (then pixels darker than ``fixed_threshold`` are
-    line); ``min_contrast`` (Weber, 0..1) and ``min_contrast_levels`` (grey levels): the contrast
-    floor below which the frame has no line; ``min_blob_area``: smallest line component in px of
-    a ``reference_width``-wide frame; ``roi_top`` / ``roi_bottom``: the rows searched, as
-    fractions of the height; ``reference_width``: the width all x values are scaled to;
-    ``state_size``: side of the square DQN state; ``downscale``: work resolution divisor.
-    """
+    threshold: str = setting(
+        'otsu', "line threshold: 'otsu' (follows the frame's own brightness) or 'fixed' "
+        '(pixels darker than fixed_threshold)', choices=THRESHOLD_METHODS)
+    fixed_threshold: int = setting(100, "grey level of the 'fixed' threshold", 0, 255)
+    min_contrast: float = setting(
+        0.3, 'no line unless the floor is brighter than the line by this fraction of the floor '
+        'level (Weber contrast)', 0.0, 0.99)
+    min_contrast_levels: float = setting(
+        20.0, 'no line unless the floor is brighter than the line by this many grey levels',
+        0.0, 255.0)
+    min_blob_area: int = setting(
+        200, 'smallest line component (px of a reference_width-wide frame); smaller dark '
+        'specks are ignored', 1, 1_000_000)
+    roi_top: float = setting(
+        0.0, 'first row searched for the line, fraction of the height (0 = top)', 0.0, 1.0)
+    roi_bottom: float = setting(
+        1.0, 'end of the rows searched, fraction of the height (1 = bottom); above roi_top',
+        0.0, 1.0)
+    reference_width: int = setting(
+        480, 'errors are reported in px of a frame this wide (the paper: 480)', 1, 100_000)
+    state_size: int = setting(
+        STATE_SIZE, 'side of the square mono8 DQN state (px)', 8, 1024)
+    downscale: int = setting(
+        4, 'detect the line at 1/downscale of the resolution (edges quantised to downscale '
+        'px)', 1, 16)
 
-    threshold: str = 'otsu'
-    fixed_threshold: int = 100
-    min_contrast: float = 0.3
-    min_contrast_levels: float = 20.0
-    min_blob_area: int = 200
-    roi_top: float = 0.0
-    roi_bottom: float = 1.0
-    reference_width: int = 480
-    state_size: int = 84
-    downscale: int = 4
-
-    def __post_init__(self):
-        """Reject settings that cannot work, naming the field."""
-        if self.threshold not in THRESHOLD_METHODS:
-            raise ValueError(f'threshold must be one of {THRESHOLD_METHODS}, '
-                             f'got {self.threshold!r}')
-        if not 0 <= self.fixed_threshold <= 255:
-            raise ValueError(f'fixed_threshold must be in [0, 255], got {self.fixed_threshold}')
-        if not 0.0 <= self.min_contrast < 1.0:
-            raise ValueError(f'min_contrast must be in [0, 1), got {self.min_contrast}')
-        if not 0.0 <= self.min_contrast_levels <= 255.0:
-            raise ValueError('min_contrast_levels must be in [0, 255], '
-                             f'got {self.min_contrast_levels}')
-        if self.min_blob_area < 1:
-            raise ValueError(f'min_blob_area must be >= 1, got {self.min_blob_area}')
-        if not 0.0 <= self.roi_top < self.roi_bottom <= 1.0:
-            raise ValueError('need 0 <= roi_top < roi_bottom <= 1, got '
-                             f'roi_top {self.roi_top}, roi_bottom {self.roi_bottom}')
-        for name in ('reference_width', 'state_size', 'downscale'):
-            if getattr(self, name) < 1:
-                raise ValueError(f'{name} must be >= 1, got {getattr(self, name)}')
+    def check(self) -> None:
+        """Reject an empty band of rows."""
+        if self.roi_top >= self.roi_bottom:
+            raise ParameterError('need roi_top < roi_bottom, got roi_top '
+                                 f'{self.roi_top}, roi_bottom {self.roi_bottom}')
 
 
 @dataclass(frozen=True)

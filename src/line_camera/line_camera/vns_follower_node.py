@@ -10,6 +10,7 @@ seconds the node calls the simulator's reset service (never re-sends a command, 
 double-step). On shutdown it sends a zero Twist.
 """
 
+from dataclasses import dataclass
 import math
 import sys
 import time
@@ -17,9 +18,10 @@ from typing import List, Optional, Tuple
 
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.line_camera_node import ERROR_QOS, LINE_ERROR_TOPIC, MOMENT_ERROR_TOPIC
-from line_follow_contract.runtime import run_node
-from line_camera.parameters import declare_parameters
 from line_camera.vns import FEATURES, VnsController
+from line_follow_contract.parameters import declare
+from line_follow_contract.runtime import run_node
+from line_follow_contract.settings import parameter_table, setting, Settings
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -32,27 +34,41 @@ STOP_ACK_TIMEOUT_S = 1.0
 TOPIC_OF_FEATURE = {'moment': MOMENT_ERROR_TOPIC, 'rect': LINE_ERROR_TOPIC}
 
 _VNS = VnsController()
-# name: (default, description, (low, high) or None)
-PARAMETERS = {
-    'mode': ('discrete', "'discrete': the paper's three actions (left, forward, right); "
-             "'continuous': proportional angular_z = -gain * error", None),
-    'feature': (_VNS.feature, "error servoed on: 'moment' (line centroid, "
-                "/line_camera/moment_error) or 'rect' (rectangle centre, /line_error)", None),
-    'dead_band_px': (_VNS.dead_band_px, 'discrete: |error| up to this (px of a 480-px frame) '
-                     'drives forward', (0.0, 480.0)),
-    'linear_speed': (_VNS.linear_speed, 'forward speed (m/s)', (0.0, 2.0)),
-    'angular_speed': (_VNS.angular_speed, 'turn rate of the left/right actions and the '
-                      'continuous limit (rad/s)', (0.0, 5.0)),
-    'gain': (_VNS.gain, 'continuous: angular_z per px of error (rad/s/px)', (0.0, 1.0)),
-    'slowdown_px': (_VNS.slowdown_px, 'continuous: linear_x falls linearly to 0 at this '
-                    '|error| (px)', (1.0, 10_000.0)),
-    'search_lost_line': (_VNS.search_lost_line, 'a lost line: turn in place toward the side '
-                         'where it was last seen (true) or stand still (false)', None),
-    'stall_timeout': (5.0, 'call reset_service after this long without a new frame (s, wall '
-                      'clock); 0 = never', (0.0, 3600.0)),
-    'reset_service': ('fwmr_sim/reset', 'std_srvs/Trigger service that restarts the episode',
-                      None),
-}
+
+
+@dataclass(frozen=True)
+class VnsFollowerSettings(Settings):
+    """Every setting of the node: the controller's (defaults: ``VnsController``'s) and its own."""
+
+    mode: str = setting(
+        'discrete', "'discrete': the paper's three actions (left, forward, right); "
+        "'continuous': proportional angular_z = -gain * error", choices=MODES)
+    feature: str = setting(
+        _VNS.feature, "error servoed on: 'moment' (line centroid, /line_camera/moment_error) "
+        "or 'rect' (rectangle centre, /line_error)", choices=FEATURES)
+    dead_band_px: float = setting(
+        _VNS.dead_band_px, 'discrete: |error| up to this (px of a 480-px frame) drives forward',
+        0.0, 480.0)
+    linear_speed: float = setting(_VNS.linear_speed, 'forward speed (m/s)', 0.0, 2.0)
+    angular_speed: float = setting(
+        _VNS.angular_speed, 'turn rate of the left/right actions and the continuous limit '
+        '(rad/s)', 0.0, 5.0)
+    gain: float = setting(_VNS.gain, 'continuous: angular_z per px of error (rad/s/px)',
+                          0.0, 1.0)
+    slowdown_px: float = setting(
+        _VNS.slowdown_px, 'continuous: linear_x falls linearly to 0 at this |error| (px)',
+        1.0, 10_000.0)
+    search_lost_line: bool = setting(
+        _VNS.search_lost_line, 'a lost line: turn in place toward the side where it was last '
+        'seen (true) or stand still (false)')
+    stall_timeout: float = setting(
+        5.0, 'call reset_service after this long without a new frame (s, wall clock); '
+        '0 = never', 0.0, 3600.0)
+    reset_service: str = setting('fwmr_sim/reset',
+                                 'std_srvs/Trigger service that restarts the episode')
+
+
+PARAMETERS = parameter_table(VnsFollowerSettings)
 
 
 class VnsFollowerNode(Node):
@@ -60,27 +76,21 @@ class VnsFollowerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        values = declare_parameters(self, PARAMETERS)
-        if values['mode'] not in MODES:
-            raise ValueError(f"parameter mode = {values['mode']!r}; expected one of "
-                             f'{", ".join(MODES)}')
-        if values['feature'] not in FEATURES:
-            raise ValueError(f"parameter feature = {values['feature']!r}; expected one of "
-                             f'{", ".join(FEATURES)}')
+        settings = declare(self, VnsFollowerSettings)
         self.controller = VnsController(
-            dead_band_px=values['dead_band_px'], continuous=values['mode'] == 'continuous',
-            feature=values['feature'], linear_speed=values['linear_speed'],
-            angular_speed=values['angular_speed'], gain=values['gain'],
-            slowdown_px=values['slowdown_px'], search_lost_line=values['search_lost_line'])
-        self._stall_timeout = values['stall_timeout']
+            dead_band_px=settings.dead_band_px, continuous=settings.mode == 'continuous',
+            feature=settings.feature, linear_speed=settings.linear_speed,
+            angular_speed=settings.angular_speed, gain=settings.gain,
+            slowdown_px=settings.slowdown_px, search_lost_line=settings.search_lost_line)
+        self._stall_timeout = settings.stall_timeout
         self._last_stamp: Optional[Tuple[int, int]] = None
         self._last_frame_time = time.monotonic()
         self._reset_pending = False
         self.commands_sent = 0
         self._cmd_pub = self.create_publisher(Twist, CMD_VEL_TOPIC, 10)
-        self.create_subscription(PointStamped, TOPIC_OF_FEATURE[values['feature']],
+        self.create_subscription(PointStamped, TOPIC_OF_FEATURE[settings.feature],
                                  self.on_error, ERROR_QOS)
-        self._reset_client = self.create_client(Trigger, values['reset_service'])
+        self._reset_client = self.create_client(Trigger, settings.reset_service)
         if self._stall_timeout > 0.0:
             self.create_timer(min(self._stall_timeout / 4.0, 1.0), self._check_stall,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))

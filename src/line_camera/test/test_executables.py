@@ -47,10 +47,11 @@ def test_line_camera_ends_cleanly_on_sigterm(ros_node, tmp_path):
 
 
 @pytest.mark.parametrize('package_executable, parameters, message', [
-    ('vns_follower', {'mode': 'fast'}, "vns_follower: error: parameter mode = 'fast'"),
-    ('line_camera', {'threshold': 'adaptive'}, 'line_camera: error: threshold must be one of'),
+    ('vns_follower', {'mode': 'fast'}, "vns_follower: error: mode='fast' is not one of"),
+    ('line_camera', {'threshold': 'adaptive'}, "line_camera: error: threshold='adaptive' is "
+                                               'not one of otsu, fixed'),
     ('line_camera', {'queue_depth': 9}, 'line_camera: error: '),
-    ('line_camera', {'roi_top': 0.9, 'roi_bottom': 0.2}, 'need 0 <= roi_top < roi_bottom'),
+    ('line_camera', {'roi_top': 0.9, 'roi_bottom': 0.2}, 'need roi_top < roi_bottom'),
 ])
 def test_bad_settings_exit_1_with_one_clear_line(package_executable, parameters, message,
                                                  tmp_path):

@@ -4,7 +4,7 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from line_camera import line_camera_node, vns_follower_node
-from line_camera.parameters import load_parameter_file, parameter_defaults
+from line_follow_contract.settings import load_parameter_file, parameter_defaults
 import pytest
 
 NODES = [('line_camera', line_camera_node.LineCameraNode, line_camera_node.PARAMETERS),
