@@ -23,7 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'drive = dqn_agent.drive_node:main',
-            'train = dqn_agent.train_node:main',
+            'train = dqn_agent.train_cli:main',
         ],
         'line_error_monitor.controllers': [
             'dqn = dqn_agent.policy:make_controller',

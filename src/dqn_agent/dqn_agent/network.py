@@ -22,6 +22,43 @@ def space_to_depth(states: torch.Tensor, block: int) -> torch.Tensor:
         batch, channels * block * block, height // block, width // block)
 
 
+class FirstConvolution(nn.Conv2d):
+    """
+    The first convolution (32@8x8 stride 4) of uint8 frames, with the 1/255 scaling inside.
+
+    The levels 0..255 are exact in bfloat16 too, so under autocast the frames go straight to
+    the compute type, and the [0, 1] scaling is folded into the weights: converting and
+    dividing the batch's pixels cost a fifth of an update. ``first_layer`` and
+    ``memory_format`` are how it computes (``Numerics``); the parameters are a plain
+    ``Conv2d``'s either way.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, size: int) -> None:
+        super().__init__(in_channels, out_channels, kernel_size=FIRST_KERNEL,
+                         stride=FIRST_STRIDE)
+        # The pixels it reads: its last window may stop short of the edge.
+        self.span = FIRST_STRIDE * ((size - FIRST_KERNEL) // FIRST_STRIDE) + FIRST_KERNEL
+        self.first_layer = BASELINE.first_layer
+        self.memory_format = BASELINE.torch_memory_format
+
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        """Return the feature maps of states ``(batch, C, H, W)`` of levels 0..255."""
+        device = states.device.type
+        dtype = (torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device)
+                 else torch.float32)
+        weight = self.weight * INPUT_SCALE
+        if self.first_layer == 'space_to_depth':
+            # oneDNN's weight gradient of a one-channel 8x8/4 convolution is slow (9 of an
+            # update's 35 ms on AVX2, against 2 ms for the 2x2 convolution over blocks).
+            states = space_to_depth(states[..., :self.span, :self.span], FIRST_STRIDE)
+            weight = space_to_depth(weight, FIRST_STRIDE)
+            stride = 1
+        else:
+            stride = FIRST_STRIDE
+        states = states.to(dtype, memory_format=self.memory_format)
+        return functional.conv2d(states, weight, self.bias, stride)
+
+
 class QNetwork(nn.Module):
     """
     Map stacked 84x84 grayscale frames to one Q-value per action.
@@ -32,10 +69,9 @@ class QNetwork(nn.Module):
     replay memory and every caller can keep frames as uint8.
 
     How it computes (not what) is ``numerics`` (see ``dqn_agent.numerics``, set with
-    ``set_numerics``): the activations' memory layout, and whether the first convolution runs
-    as written or as the same sum over space-to-depth blocks. ``forward`` applies the first
-    convolution itself, with the 1/255 scaling folded into its weights, so forward hooks on
-    ``features[0]`` do not fire; the parameters and the state dict are the same either way.
+    ``set_numerics``): the activations' memory layout, and whether the first convolution
+    (``features[0]``, a ``FirstConvolution``) runs as written or as the same sum over
+    space-to-depth blocks; the parameters and the state dict are the same either way.
     """
 
     def __init__(self, in_channels: int, n_actions: int, size: int = 84) -> None:
@@ -44,7 +80,7 @@ class QNetwork(nn.Module):
         self.n_actions = n_actions
         self.size = size
         self.features = nn.Sequential(
-            nn.Conv2d(in_channels, 32, kernel_size=FIRST_KERNEL, stride=FIRST_STRIDE),
+            FirstConvolution(in_channels, 32, size),
             nn.ReLU(),
             nn.Conv2d(32, 64, kernel_size=4, stride=2),
             nn.ReLU(),
@@ -59,38 +95,16 @@ class QNetwork(nn.Module):
             nn.ReLU(),
             nn.Linear(128, n_actions),
         )
-        # The pixels the first convolution reads: its last window may stop short of the edge.
-        first_out = (size - FIRST_KERNEL) // FIRST_STRIDE + 1
-        self._first_span = FIRST_STRIDE * (first_out - 1) + FIRST_KERNEL
         self.numerics = BASELINE
         self.set_numerics(BASELINE)
 
     def set_numerics(self, numerics: Numerics) -> 'QNetwork':
         """Compute with ``numerics`` from now on (parameters keep their values); return self."""
         self.numerics = numerics
+        self.features[0].first_layer = numerics.first_layer
+        self.features[0].memory_format = numerics.torch_memory_format
         return self.to(memory_format=numerics.torch_memory_format)
 
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         """Return Q-values ``(batch, n_actions)`` for uint8 states ``(batch, C, H, W)``."""
-        # The levels 0..255 are exact in bfloat16 too, so under autocast the frames go straight
-        # to the compute type, and the [0, 1] scaling is folded into the first convolution's
-        # weights: converting and dividing the batch's pixels cost a fifth of an update.
-        device = states.device.type
-        dtype = (torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device)
-                 else torch.float32)
-        first, *rest = self.features
-        weight = first.weight * INPUT_SCALE
-        if self.numerics.first_layer == 'space_to_depth':
-            # oneDNN's weight gradient of a one-channel 8x8/4 convolution is slow (9 of an
-            # update's 35 ms on AVX2, against 2 ms for the 2x2 convolution over blocks).
-            span = self._first_span
-            states = space_to_depth(states[..., :span, :span], FIRST_STRIDE)
-            weight = space_to_depth(weight, FIRST_STRIDE)
-            stride = 1
-        else:
-            stride = FIRST_STRIDE
-        states = states.to(dtype, memory_format=self.numerics.torch_memory_format)
-        features = functional.conv2d(states, weight, first.bias, stride)
-        for layer in rest:
-            features = layer(features)
-        return self.head(features)
+        return self.head(self.features(states))

@@ -9,8 +9,9 @@ from types import SimpleNamespace
 from dqn_agent.checkpoint import CheckpointError
 from dqn_agent.config import DqnConfig
 from dqn_agent.reward import EpisodeRules
-from dqn_agent.training import CSV_COLUMNS, episode_seed, TrainingError, TrainingSession
-from line_camera.actions import PAPER_ACTIONS
+from dqn_agent.run_dir import TrainingError
+from dqn_agent.training import CSV_COLUMNS, episode_seed, TrainingSession
+from line_follow_contract.actions import PAPER_ACTIONS
 import numpy as np
 import pytest
 
