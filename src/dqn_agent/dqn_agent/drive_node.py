@@ -1,7 +1,8 @@
 """
 ``ros2 run dqn_agent drive``: drive /cmd_vel with the greedy policy of a checkpoint.
 
-Subscribes the DQN state ``/line_camera/state`` (mono8 84x84) and answers every new frame
+Subscribes the DQN state ``/line_camera/state`` (mono8, the checkpoint network's input size,
+which the started line_camera is given as ``state_size``) and answers every new frame
 stamp exactly once with a Twist, which is what the simulator's lockstep mode needs. A frame
 whose stamp goes back in time, or comes after a gap, starts a new episode (the frame stack is
 refilled). A missing or unusable checkpoint is a clear error and exit code 1.
@@ -12,6 +13,7 @@ line_camera, so one command drives a checkpoint on any built-in, seeded or YAML 
 that dies ends the drive with exit code 1.
 """
 
+from dataclasses import dataclass
 import os
 from pathlib import Path
 import signal
@@ -19,35 +21,47 @@ import sys
 import tempfile
 
 from geometry_msgs.msg import Twist
-from line_camera.parameters import declare_parameters
-from line_follow_contract.image_conversion import image_to_mono, ImageConversionError
+from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
+from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import run_node
+from line_follow_contract.settings import parameter_table, setting, Settings
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 import torch
 
 from .checkpoint import CheckpointError
+from .config import NUMERICS_SETTINGS
 from .policy import GreedyPolicy
 from .supervisor import ChildSpec, describe_exit, GraphSupervisor
 
 NODE_NAME = 'dqn_drive'
-# name: (default, description, (low, high) or None)
-PARAMETERS = {
-    'checkpoint': ('', 'Checkpoint (.pt) whose greedy policy drives', None),
-    'device': ('cpu', "torch device of the network ('cpu', 'cuda')", None),
-    'torch_threads': (1, 'torch intra-op threads', (1, 64)),
-    'numerics': ('auto', 'How the network computes: auto = the fastest timed on this machine '
-                         '(cached), measure = time again, or a dqn_agent.numerics name such '
-                         "as 'fp32/contiguous/direct'", None),
-    'episode_gap_s': (1.0, 'A frame this much later than the previous one (or earlier) '
-                           'starts a new episode', (0.0, 3600.0)),
-    'start_graph': (True, 'Start fwmr_sim and line_camera as child processes (false: drive '
-                          'a graph that is already running)', None),
-    'track': ('default', "Track of the started simulator: a built-in name, 'seed:N' or a "
-                         "track YAML path, optionally prefixed 'reversed:'", None),
-    'mode': ('realtime', "Mode of the started simulator: 'realtime' or 'lockstep'", None),
-}
+
+
+@dataclass(frozen=True)
+class DriveSettings(Settings):
+    """Every setting of the drive node."""
+
+    checkpoint: str = setting('', 'Checkpoint (.pt) whose greedy policy drives')
+    device: str = setting('cpu', "torch device of the network ('cpu', 'cuda')")
+    torch_threads: int = setting(1, 'torch intra-op threads', 1, 64)
+    numerics: str = setting(
+        'auto', 'How the network computes: auto = the fastest timed on this machine (cached), '
+        'measure = time again, or one dqn_agent.numerics candidate', choices=NUMERICS_SETTINGS)
+    episode_gap_s: float = setting(
+        1.0, 'A frame this much later than the previous one (or earlier) starts a new episode',
+        0.0, 3600.0)
+    start_graph: bool = setting(
+        True, 'Start fwmr_sim and line_camera as child processes (false: drive a graph that '
+        'is already running)')
+    track: str = setting(
+        'default', "Track of the started simulator: a built-in name, 'seed:N' or a track YAML "
+        "path, optionally prefixed 'reversed:'")
+    mode: str = setting('realtime', 'Mode of the started simulator',
+                        choices=('realtime', 'lockstep'))
+
+
+PARAMETERS = parameter_table(DriveSettings)
 
 
 class DqnDriveNode(Node):
@@ -55,35 +69,37 @@ class DqnDriveNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        values = declare_parameters(self, PARAMETERS)
+        settings = declare(self, DriveSettings)
         self.policy: GreedyPolicy | None = None
-        if values['checkpoint']:
-            torch.set_num_threads(values['torch_threads'])
+        if settings.checkpoint:
+            torch.set_num_threads(settings.torch_threads)
             try:
-                torch.empty(0, device=values['device'])
+                torch.empty(0, device=settings.device)
             except (RuntimeError, ValueError) as error:
-                raise ValueError(f'device {values["device"]!r} is not usable: {error}') from None
-            self.policy = GreedyPolicy.from_checkpoint(values['checkpoint'], values['device'],
-                                                       values['numerics'])
-            self.get_logger().info(f'driving with {values["checkpoint"]} (actions '
+                raise ValueError(f'device {settings.device!r} is not usable: {error}') from None
+            self.policy = GreedyPolicy.from_checkpoint(settings.checkpoint, settings.device,
+                                                       settings.numerics)
+            self.get_logger().info(f'driving with {settings.checkpoint} (actions '
                                    f'{", ".join(self.policy.names)}; numerics '
-                                   f'{self.policy.network.numerics.name})')
-        self._episode_gap_ns = int(values['episode_gap_s'] * 1e9)
+                                   f'{self.policy.network.numerics.name}; state '
+                                   f'{self.policy.network.size} px)')
+        self._episode_gap_ns = int(settings.episode_gap_s * 1e9)
         self._last_stamp_ns: int | None = None
         self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
         self.supervisor: GraphSupervisor | None = None
         self.child_failure = ''
-        if values['start_graph'] and self.policy is not None:
-            self._start_graph(values['track'], values['mode'])
+        if settings.start_graph and self.policy is not None:
+            self._start_graph(settings.track, settings.mode)
 
     def _start_graph(self, track: str, mode: str) -> None:
         log_dir = Path(tempfile.mkdtemp(prefix='dqn_drive_'))
         self.supervisor = GraphSupervisor([
             ChildSpec('fwmr_sim', 'fwmr_sim', 'fwmr_sim', {'track': track, 'mode': mode}),
             ChildSpec('line_camera', 'line_camera', 'line_camera',
-                      {'use_sim_time': mode == 'lockstep'}),
+                      {'use_sim_time': mode == 'lockstep',
+                       'state_size': self.policy.network.size}),
         ], log_dir)
         self.supervisor.start(self._on_child_exit)
         self.get_logger().info(f'started fwmr_sim ({mode}, track {track!r}) and line_camera; '
@@ -102,14 +118,9 @@ class DqnDriveNode(Node):
         if stamp_ns == self._last_stamp_ns:
             return
         try:
-            state = image_to_mono(msg)
+            state = state_to_ndarray(msg, self.policy.network.size)
         except ImageConversionError as error:
             self.get_logger().warning(f'skipping a bad state image: {error}',
-                                      throttle_duration_sec=5.0)
-            return
-        if state.shape != (84, 84):
-            self.get_logger().warning(f'skipping a state image of {state.shape[1]}x'
-                                      f'{state.shape[0]} px (expected 84x84)',
                                       throttle_duration_sec=5.0)
             return
         last = self._last_stamp_ns

@@ -15,7 +15,7 @@ from typing import Optional
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.parameters import declare_parameters
 from line_camera.perception import LineMeasurement
-from line_follow_contract.image_conversion import image_to_mono, ImageConversionError
+from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import ThrottledErrorLog
 from line_follow_contract.settings import parameter_table
@@ -128,24 +128,12 @@ class DqnTrainNode(Node):
         if frame is None:
             return
         try:
-            frame.state = self._state_of(msg)
+            frame.state = state_to_ndarray(msg, self.session.agent.online.size)
         except ImageConversionError as error:
             self._bad_states.report(error.kind, str(error))
             self._skip_frame(msg.header.stamp)
             return
         self._maybe_decide(msg.header.stamp, frame)
-
-    def _state_of(self, msg: Image):
-        """Return the DQN state of ``msg``; raise ImageConversionError for one of a wrong kind."""
-        if msg.encoding != 'mono8':
-            raise ImageConversionError('wrong_encoding', f'a DQN state is mono8, not '
-                                       f'{msg.encoding[:20]!r}')
-        state = image_to_mono(msg)
-        size = self.session.agent.online.size
-        if state.shape != (size, size):
-            raise ImageConversionError('wrong_size', f'a DQN state of {msg.width}x{msg.height} '
-                                       f'px (expected {size}x{size})')
-        return state
 
     def _skip_frame(self, stamp) -> None:
         """Forget a frame without a usable state, and cut off the episode it would continue."""

@@ -11,8 +11,8 @@ from dqn_agent.drive_node import DqnDriveNode, NODE_NAME, PARAMETERS
 from dqn_agent.policy import GreedyPolicy
 from dqn_agent.training import TrainingSession
 from geometry_msgs.msg import Twist
-from line_camera.parameters import load_parameter_file, parameter_defaults
 from line_follow_contract.image_conversion import ndarray_to_image
+from line_follow_contract.settings import load_parameter_file, parameter_defaults
 from line_follow_contract.testing import NodeProcess
 import numpy as np
 import pytest

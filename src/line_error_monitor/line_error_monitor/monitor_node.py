@@ -8,6 +8,7 @@ paired by stamp), keeps :class:`~line_error_monitor.statistics.TrackingStatistic
 """
 
 import csv
+from dataclasses import dataclass
 import io
 import math
 import os
@@ -16,11 +17,13 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Twist
-from line_camera.parameters import declare_parameters
 from line_error_monitor.pairing import EpisodeWatcher, StampPairer
 from line_error_monitor.recording import McapRecorder, RecordingError
 from line_error_monitor.statistics import SUMMARY_KEYS, TrackingStatistics
+from line_follow_contract.message_codecs import decode_line_error, decode_track_error
+from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import run_node
+from line_follow_contract.settings import parameter_table, ParameterError, setting, Settings
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
@@ -47,30 +50,45 @@ STEP_QOS = QoSProfile(depth=100)
 # CSV rows buffered before they are written even without a flush.
 CSV_BUFFER_BYTES = 1 << 16
 
-# name: (default, description, (low, high) or None)
-PARAMETERS = {
-    'publish_period': (1.0, 'seconds between two /diagnostics messages (node clock: sim time '
-                            'with use_sim_time)', (0.01, 3600.0)),
-    'window': (0, 'statistics over the last N steps; 0 = all steps (since start, or since the '
-                  'episode start with reset_on_episode)', (0, 10_000_000)),
-    'reset_on_episode': (False, 'clear the statistics when an episode restart is seen in the '
-                                'ground truth (progress jump or lap count drop)', None),
-    'episode_jump': (0.5, 'progress change in m between two steps that marks an episode '
-                          'restart', (0.01, 1000.0)),
-    'moving_threshold': (0.005, 'progress in m per step above which a step counts as moving',
-                         (0.0, 1.0)),
-    'warn_lost_share': (0.2, 'WARN when the share of lost-line steps reaches this',
-                        (0.0, 1.0)),
-    'error_lost_share': (0.5, 'ERROR when the share of lost-line steps reaches this',
-                         (0.0, 1.0)),
-    'warn_moving_share': (0.1, 'WARN when the share of moving steps is below this (the robot '
-                               'parks); 0 disables', (0.0, 1.0)),
-    'csv_path': ('', 'CSV file of one row per step; empty = off', None),
-    'summary_csv_path': ('', 'CSV file of one summary row per publish period; empty = off',
-                         None),
-    'record_path': ('', 'MCAP file recording ' + ', '.join(RECORDED_TOPICS) + '; empty = off',
-                    None),
-}
+@dataclass(frozen=True)
+class MonitorSettings(Settings):
+    """Every setting of the monitor node."""
+
+    publish_period: float = setting(
+        1.0, 'seconds between two /diagnostics messages (node clock: sim time with '
+        'use_sim_time)', 0.01, 3600.0)
+    window: int = setting(
+        0, 'statistics over the last N steps; 0 = all steps (since start, or since the episode '
+        'start with reset_on_episode)', 0, 10_000_000)
+    reset_on_episode: bool = setting(
+        False, 'clear the statistics when an episode restart is seen in the ground truth '
+        '(progress jump or lap count drop)')
+    episode_jump: float = setting(
+        0.5, 'progress change in m between two steps that marks an episode restart',
+        0.01, 1000.0)
+    moving_threshold: float = setting(
+        0.005, 'progress in m per step above which a step counts as moving', 0.0, 1.0)
+    warn_lost_share: float = setting(
+        0.2, 'WARN when the share of lost-line steps reaches this (at most error_lost_share)',
+        0.0, 1.0)
+    error_lost_share: float = setting(
+        0.5, 'ERROR when the share of lost-line steps reaches this', 0.0, 1.0)
+    warn_moving_share: float = setting(
+        0.1, 'WARN when the share of moving steps is below this (the robot parks); 0 disables',
+        0.0, 1.0)
+    csv_path: str = setting('', 'CSV file of one row per step; empty = off')
+    summary_csv_path: str = setting(
+        '', 'CSV file of one summary row per publish period; empty = off')
+    record_path: str = setting(
+        '', 'MCAP file recording ' + ', '.join(RECORDED_TOPICS) + '; empty = off')
+
+    def check(self) -> None:
+        """Refuse a WARN level above the ERROR level."""
+        if self.warn_lost_share > self.error_lost_share:
+            raise ParameterError('warn_lost_share must not exceed error_lost_share')
+
+
+PARAMETERS = parameter_table(MonitorSettings)
 
 
 class MonitorSetupError(ValueError):
@@ -168,10 +186,6 @@ class _CsvLog:
             self._close_file()
 
 
-def _stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-
 class LineErrorMonitorNode(Node):
     """Tracking statistics of ``/line_error`` (+ ground truth) on ``/diagnostics``, CSV, MCAP."""
 
@@ -187,13 +201,10 @@ class LineErrorMonitorNode(Node):
             raise
 
     def _setup(self) -> None:
-        self.config = declare_parameters(self, PARAMETERS)
-        config = self.config
-        if config['warn_lost_share'] > config['error_lost_share']:
-            raise MonitorSetupError('warn_lost_share must not exceed error_lost_share')
-        self.statistics = TrackingStatistics(config['window'], config['moving_threshold'])
+        config = self.config = declare(self, MonitorSettings)
+        self.statistics = TrackingStatistics(config.window, config.moving_threshold)
         self._pairer = StampPairer()
-        self._episodes = EpisodeWatcher(config['episode_jump'])
+        self._episodes = EpisodeWatcher(config.episode_jump)
         self.episode = 1
         self._warned_malformed = False
         self._step_log = self._open_csv('csv_path', STEP_COLUMNS)
@@ -205,10 +216,10 @@ class LineErrorMonitorNode(Node):
                                  STEP_QOS)
         self.create_subscription(PointStamped, LINE_ERROR_TOPIC, self._on_line_error, STEP_QOS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_timer(config['publish_period'], self.publish_diagnostics)
+        self.create_timer(config.publish_period, self.publish_diagnostics)
 
     def _open_csv(self, parameter: str, columns: Sequence[str]) -> Optional[_CsvLog]:
-        path = self.config[parameter]
+        path = getattr(self.config, parameter)
         if not path:
             return None
         log = _CsvLog(path, columns, self.get_logger().error)
@@ -216,7 +227,7 @@ class LineErrorMonitorNode(Node):
         return log
 
     def _open_recorder(self) -> Optional[McapRecorder]:
-        path = self.config['record_path']
+        path = self.config.record_path
         if not path:
             return None
         topics = {self.resolve_topic_name(topic):
@@ -250,35 +261,37 @@ class LineErrorMonitorNode(Node):
         return record
 
     def _on_line_error(self, msg: PointStamped) -> None:
-        self._process(self._pairer.add_sample(_stamp_ns(msg), msg.point))
+        line = decode_line_error(msg)
+        self._process(self._pairer.add_sample(line.stamp_ns, line))
 
     def _on_ground_truth(self, msg: PointStamped) -> None:
-        self._process(self._pairer.add_ground_truth(_stamp_ns(msg), msg.point))
+        truth = decode_track_error(msg)
+        self._process(self._pairer.add_ground_truth(truth.stamp_ns, truth))
 
     def _process(self, pairs) -> None:
-        for stamp_ns, point, ground_truth in pairs:
-            seen = point.z > 0.5
-            if seen and not math.isfinite(point.x) and not self._warned_malformed:
+        for stamp_ns, line, truth in pairs:
+            if line.malformed and not self._warned_malformed:
                 self._warned_malformed = True
                 self.get_logger().warning(
-                    f'{LINE_ERROR_TOPIC} says the line is seen but its error is {point.x}; '
-                    'such steps count as lost')
+                    f'{LINE_ERROR_TOPIC} says the line is seen but its error is not a finite '
+                    'number; such steps count as lost')
             cross_track = progress = laps = None
-            if ground_truth is not None:
-                cross_track, progress, laps = ground_truth.x, ground_truth.y, ground_truth.z
+            if truth is not None:
+                cross_track, progress, laps = truth.cross_track_m, truth.progress_m, truth.laps
                 if (math.isfinite(progress) and math.isfinite(laps)
                         and self._episodes.is_restart(progress, laps)):
                     self._start_episode()
-            self.statistics.add(point.x, seen, cross_track, progress, laps)
+            self.statistics.add(line.error_px, line.seen, cross_track, progress, laps)
             if self._step_log is not None:
-                self._step_log.write((stamp_ns / 1e9, self.episode, point.x, point.y, seen,
+                self._step_log.write((stamp_ns / 1e9, self.episode, line.error_px,
+                                      line.position_px, line.seen,
                                       math.nan if cross_track is None else cross_track,
                                       math.nan if progress is None else progress,
                                       math.nan if laps is None else laps))
 
     def _start_episode(self) -> None:
         self.episode += 1
-        if self.config['reset_on_episode']:
+        if self.config.reset_on_episode:
             self.statistics.reset()
         else:
             self.statistics.start_episode()
@@ -288,11 +301,11 @@ class LineErrorMonitorNode(Node):
         self._process(self._pairer.release_stale())
         summary = self.statistics.summary()
         level, message = diagnostic_level(
-            summary, self.config['warn_lost_share'], self.config['error_lost_share'],
-            self.config['warn_moving_share'])
+            summary, self.config.warn_lost_share, self.config.error_lost_share,
+            self.config.warn_moving_share)
         values = [KeyValue(key=key, value=format_value(summary[key])) for key in SUMMARY_KEYS]
         values.append(KeyValue(key='episode', value=str(self.episode)))
-        values.append(KeyValue(key='window_steps', value=str(self.config['window'])))
+        values.append(KeyValue(key='window_steps', value=str(self.config.window)))
         now = self.get_clock().now()
         array = DiagnosticArray()
         array.header.stamp = now.to_msg()

@@ -12,9 +12,9 @@ from ament_index_python.packages import get_package_share_directory
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, Twist
-from line_camera.parameters import load_parameter_file, parameter_defaults
 from line_error_monitor.monitor_node import (LineErrorMonitorNode, MonitorSetupError, PARAMETERS,
                                              STATUS_NAME)
+from line_follow_contract.settings import load_parameter_file, parameter_defaults
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry
@@ -278,7 +278,7 @@ def test_unwritable_output_is_a_setup_error(tmp_path):
         LineErrorMonitorNode(parameter_overrides=[
             Parameter('csv_path', value=str(steps_csv)),
             Parameter('record_path', value=str(steps_csv / 'run.mcap'))])
-    with pytest.raises(MonitorSetupError, match='warn_lost_share'):
+    with pytest.raises(ValueError, match='warn_lost_share must not exceed error_lost_share'):
         LineErrorMonitorNode(parameter_overrides=[Parameter('warn_lost_share', value=0.9)])
 
 

@@ -37,7 +37,7 @@ class ImageConversionError(ValueError):
     A message that cannot be read as an image, or an array that cannot become one.
 
     ``kind`` is one of ``'unsupported_encoding'``, ``'zero_size'``, ``'bad_step'``,
-    ``'data_size'`` or ``'bad_array'``.
+    ``'data_size'``, ``'bad_array'``, or for a DQN state ``'wrong_encoding'``, ``'wrong_size'``.
     """
 
     def __init__(self, kind: str, message: str):
@@ -110,6 +110,23 @@ def image_to_mono(msg: Image) -> np.ndarray:
     if msg.encoding in ENCODINGS_16BIT:
         return _mono16_to_mono8(pixels)
     return cv2.cvtColor(pixels, TO_MONO[msg.encoding])
+
+
+def state_to_ndarray(msg: Image, size: int) -> np.ndarray:
+    """
+    Return a DQN state image (``/line_camera/state``: mono8, ``size`` x ``size``) as uint8.
+
+    Raises ImageConversionError (kind ``wrong_encoding`` or ``wrong_size``) for any other
+    image: a network takes its own input size only.
+    """
+    if msg.encoding != 'mono8':
+        raise ImageConversionError('wrong_encoding', f'a DQN state is mono8, not '
+                                   f'{msg.encoding[:20]!r}')
+    if (msg.width, msg.height) != (size, size):
+        raise ImageConversionError('wrong_size', f'a DQN state of {msg.width}x{msg.height} px '
+                                   f'(expected {size}x{size}: line_camera state_size and the '
+                                   'network must agree)')
+    return image_to_ndarray(msg)
 
 
 def ndarray_to_image(array: np.ndarray, encoding: str,
