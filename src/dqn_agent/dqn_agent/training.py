@@ -6,16 +6,8 @@ start to reset to, resets, then feeds every frame to ``on_frame(state, measureme
 ground_truth)`` and executes the returned ``Decision`` until ``decision.episode_over``. The
 session computes the reward from the previous action and the current error, decides
 termination (line lost or |error| > 220 px) versus truncation (``max_episode_steps``), runs
-the agent, logs each episode to ``episodes.csv`` and TensorBoard, and checkpoints every
+the agent, logs each episode (``dqn_agent.run_log``), and checkpoints every
 ``checkpoint_interval`` steps (``save()`` at any time, e.g. on Ctrl-C).
-
-``episodes.csv`` columns: ``episode`` (0-based), ``total_steps`` (after the episode),
-``n_step`` (the episode's length in steps: the paper's "n_step", not the n of n-step
-returns), ``reward`` (sum), ``average_reward`` (mean of the last 100 episodes' reward, the
-paper's Figure 9), ``forward_share`` (share of actions that drive forward), ``progress_m`` and
-``laps`` (ground truth at the episode's end, empty without ground truth), ``terminated``,
-``truncated`` (both 0 for an episode cut off by the caller), ``epsilon``, ``loss`` (last
-update) and ``wall_time_s`` (training time so far, carried over on resume).
 
 Every ``eval_interval`` steps a held-out evaluation (``dqn_agent.held_out``) drives a snapshot
 of the policy one lap of each ``eval_tracks`` track in a child process; its rows go to
@@ -23,7 +15,6 @@ of the policy one lap of each ``eval_tracks`` track in a child process; its rows
 """
 
 from collections import deque
-import csv
 from dataclasses import dataclass
 import json
 import math
@@ -37,22 +28,20 @@ import numpy as np
 
 from .agent import DqnAgent
 from .checkpoint import check_compatible, CheckpointError, load_checkpoint, save_checkpoint
-from .config import DqnConfig
-from .held_out import EVAL_CSV_COLUMNS, EvaluationRound, HeldOutEvaluator
+from .config import DqnConfig, saved_config
+from .held_out import EvaluationRound, HeldOutEvaluator
+from .policy_health import Health, HEALTH_WINDOW, judge_health
 from .reward import EpisodeRules
 from .run_dir import BEST_CHECKPOINT, LAST_CHECKPOINT, open_run_dir
+from .run_log import RunLog
 
-CSV_COLUMNS = ('episode', 'total_steps', 'n_step', 'reward', 'average_reward', 'forward_share',
-               'progress_m', 'laps', 'terminated', 'truncated', 'epsilon', 'loss', 'wall_time_s')
 AVERAGE_WINDOW = 100
-HEALTH_WINDOW = 20
 # How this run's networks compute and the timings that chose it (dqn_agent.calibration).
 NUMERICS_FILE = 'numerics.json'
 # Fields that may differ between a run and its resumption: they do not change what is learned.
 RESUME_OVERRIDABLE = ('total_steps', 'checkpoint_interval', 'save_replay', 'torch_threads',
                       'learner', 'numerics', 'eval_interval', 'eval_tracks', 'eval_max_steps')
 EVAL_DIR = 'eval'
-EVAL_CSV = 'eval.csv'
 # At the end of a run, how long ``finish_evaluation`` waits for the one still running.
 FINAL_EVALUATION_TIMEOUT_S = 600.0
 
@@ -91,17 +80,6 @@ class Progress:
     eta_s: float
     loss: float
     evaluation: str = ''
-
-
-@dataclass(frozen=True)
-class Health:
-    """Signs of a degenerate policy over the last episodes (judge by progress, not error)."""
-
-    episodes: int
-    forward_share: float
-    progress_m: float
-    laps: float
-    warning: str
 
 
 @dataclass
@@ -172,17 +150,9 @@ class TrainingSession:
             self._evaluator.directory.mkdir(exist_ok=True)
             self._next_evaluation = config.eval_interval * (
                 self.steps // config.eval_interval + 1)
-        self._eval_csv_path = self.run_dir / EVAL_CSV
-        self._csv_path = self.run_dir / 'episodes.csv'
-        _keep_rows(self._csv_path, CSV_COLUMNS, lambda row: int(row['episode']) < self.episodes)
-        if self._evaluator is not None:
-            _keep_rows(self._eval_csv_path, EVAL_CSV_COLUMNS,
-                       lambda row: int(row['evaluation']) < self._evaluations)
-        self._writer = None
-        if tensorboard:
-            from torch.utils.tensorboard import SummaryWriter
-            self._writer = SummaryWriter(str(self.run_dir / 'tensorboard'),
-                                         purge_step=self.steps if resume else None)
+        self._log = RunLog(self.run_dir, self.episodes,
+                           self._evaluations if self._evaluator is not None else None,
+                           tensorboard, purge_step=self.steps if resume else None)
 
     @property
     def steps(self) -> int:
@@ -249,9 +219,7 @@ class TrainingSession:
         if self._episode is None:
             return
         self.agent.abandon_episode()
-        if self._writer is not None:
-            self._writer.add_text('episode/cut_off', f'episode {self.episodes}: {reason}',
-                                  self.steps)
+        self._log.cut_off(self.episodes, reason, self.steps)
         self._finish_episode(False, False)
 
     def _command(self, action: int) -> Decision:
@@ -280,16 +248,7 @@ class TrainingSession:
         }
         self.episodes += 1
         self._collect_evaluation()
-        with self._csv_path.open('a', newline='') as handle:
-            csv.writer(handle).writerow([_csv_value(row[column]) for column in CSV_COLUMNS])
-        if self._writer is not None:
-            for name in ('reward', 'average_reward', 'n_step', 'forward_share', 'progress_m',
-                         'laps', 'epsilon', 'loss'):
-                if math.isfinite(row[name]):
-                    self._writer.add_scalar(f'episode/{name}', row[name], self.steps)
-            if math.isfinite(stats.mean_q):
-                self._writer.add_scalar('train/mean_q', stats.mean_q, self.steps)
-            self._writer.add_scalar('train/steps_per_s', self.progress().steps_per_s, self.steps)
+        self._log.episode(row, self.steps, stats.mean_q, self.progress().steps_per_s)
 
     @property
     def average_reward(self) -> float:
@@ -352,23 +311,7 @@ class TrainingSession:
             return
         result, snapshot = finished
         self.last_evaluation = result
-        with self._eval_csv_path.open('a', newline='') as handle:
-            writer = csv.writer(handle)
-            for outcome in result.outcomes:
-                row = {'evaluation': result.evaluation, 'total_steps': result.total_steps,
-                       'wall_time_s': result.wall_time_s, **vars(outcome)}
-                writer.writerow([_csv_value(row[column]) for column in EVAL_CSV_COLUMNS])
-        if self._writer is not None:
-            self._writer.add_scalar('eval/lapped_share', result.lapped / len(result.outcomes),
-                                    result.total_steps)
-            if math.isfinite(result.rmse_px):
-                self._writer.add_scalar('eval/rmse_px', result.rmse_px, result.total_steps)
-            for outcome in result.outcomes:
-                for name in ('laps', 'progress_m', 'rmse_px'):
-                    value = float(getattr(outcome, name))
-                    if math.isfinite(value):
-                        self._writer.add_scalar(f'eval/{outcome.track}/{name}', value,
-                                                result.total_steps)
+        self._log.evaluation(result)
         notice = result.summary()
         if self._best_score is None or result.score > self._best_score:
             self._best_score = result.score
@@ -385,22 +328,7 @@ class TrainingSession:
     @property
     def health(self) -> Health:
         """Return forward share and progress of recent episodes, and a warning if degenerate."""
-        if not self._recent:
-            return Health(0, math.nan, math.nan, math.nan, '')
-        shares, progress, laps = (np.array(column, dtype=float) for column in zip(*self._recent))
-        forward_share = float(np.mean(shares))
-        mean_progress = float(np.nanmean(progress)) if np.isfinite(progress).any() else math.nan
-        mean_laps = float(np.nanmean(laps)) if np.isfinite(laps).any() else math.nan
-        warning = ''
-        # Judge only a mostly greedy policy: random exploration is degenerate by nature.
-        if self.agent.epsilon <= 0.5 and len(self._recent) >= HEALTH_WINDOW // 2:
-            if forward_share < 0.2:
-                warning = (f'degenerate policy? only {forward_share:.0%} of actions drive '
-                           'forward (turning in place)')
-            elif math.isfinite(mean_progress) and abs(mean_progress) < 0.5:
-                warning = (f'degenerate policy? episodes progress only {mean_progress:.2f} m '
-                           'along the track')
-        return Health(len(self._recent), forward_share, mean_progress, mean_laps, warning)
+        return judge_health(self._recent, self.agent.epsilon)
 
     def save(self) -> Path:
         """
@@ -446,13 +374,13 @@ class TrainingSession:
         payload = load_checkpoint(path)
         check_compatible(payload, path, [action.name for action in self.actions],
                          self.config.frame_stack)
-        saved = payload['config']
+        saved = saved_config(payload['config']).values()
         differing = [name for name, value in self.config.values().items()
-                     if name not in RESUME_OVERRIDABLE and saved.get(name) != value]
+                     if name not in RESUME_OVERRIDABLE and saved[name] != value]
         if differing:
             raise CheckpointError(
                 f'checkpoint {path} was trained with other settings: ' + ', '.join(
-                    f'{name}={saved.get(name)!r} (now {getattr(self.config, name)!r})'
+                    f'{name}={saved[name]!r} (now {getattr(self.config, name)!r})'
                     for name in differing) + "; resume with the run's own config "
                 '(load_run_config)')
         try:
@@ -479,29 +407,4 @@ class TrainingSession:
         if self._evaluator is not None:
             self._evaluator.close()
         self.agent.close()
-        if self._writer is not None:
-            self._writer.close()
-
-
-def _keep_rows(path: Path, columns: tuple[str, ...], keep: Callable[[dict], bool]) -> None:
-    """Write the header of ``path`` and keep its rows that ``keep`` accepts (resume)."""
-    def kept(row: dict) -> bool:
-        try:
-            return keep(row)
-        except (KeyError, TypeError, ValueError):  # a row cut off by a crash
-            return False
-
-    rows = []
-    if path.exists():
-        with path.open(newline='') as handle:
-            rows = [row for row in csv.DictReader(handle) if kept(row)]
-    with path.open('w', newline='') as handle:
-        writer = csv.DictWriter(handle, columns, extrasaction='ignore')
-        writer.writeheader()
-        writer.writerows(rows)
-
-
-def _csv_value(value: float | int) -> str:
-    if isinstance(value, float):
-        return '' if math.isnan(value) else f'{value:.6g}'
-    return str(value)
+        self._log.close()

@@ -7,7 +7,9 @@ import sys
 
 from dqn_agent.checkpoint import load_checkpoint
 from dqn_agent.held_out import EVAL_CSV_COLUMNS, EvaluationRound, TrackOutcome
-from dqn_agent.training import BEST_CHECKPOINT, EVAL_CSV, TrainingSession
+from dqn_agent.run_dir import BEST_CHECKPOINT
+from dqn_agent.run_log import EVAL_CSV
+from dqn_agent.training import TrainingSession
 import pytest
 import torch
 

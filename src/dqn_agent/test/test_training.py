@@ -10,7 +10,8 @@ from dqn_agent.checkpoint import CheckpointError
 from dqn_agent.config import DqnConfig
 from dqn_agent.reward import EpisodeRules
 from dqn_agent.run_dir import TrainingError
-from dqn_agent.training import CSV_COLUMNS, episode_seed, TrainingSession
+from dqn_agent.run_log import CSV_COLUMNS
+from dqn_agent.training import episode_seed, TrainingSession
 from line_follow_contract.actions import PAPER_ACTIONS
 import numpy as np
 import pytest
