@@ -21,6 +21,7 @@ dqn_agent:
     max_grad_norm: 10.0
     n_step: 3
     frame_stack: 1
+    state_size: 84
     action_set: paper
     reward: precision
     max_episode_steps: 1500

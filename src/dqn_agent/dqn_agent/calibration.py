@@ -13,6 +13,7 @@ import threading
 import time
 from typing import Callable
 
+from line_camera.perception import STATE_SIZE
 import numpy as np
 import torch
 
@@ -74,12 +75,13 @@ def update_timer(config: DqnConfig, n_actions: int,
                  device: torch.device) -> Callable[[Numerics], float]:
     """Return ``measure(numerics) -> seconds`` of one real learner update on random frames."""
     rng = np.random.default_rng(0)
-    replay = ReplayBuffer(TIMING_FRAMES, frame_stack=config.frame_stack, n_step=config.n_step,
+    replay = ReplayBuffer(TIMING_FRAMES, frame_shape=config.state_shape,
+                          frame_stack=config.frame_stack, n_step=config.n_step,
                           gamma=config.gamma, seed=0)
-    replay.start_episode(rng.integers(0, 256, (84, 84), dtype=np.uint8))
+    replay.start_episode(rng.integers(0, 256, config.state_shape, dtype=np.uint8))
     for step in range(TIMING_FRAMES - 1):
         replay.append(int(rng.integers(n_actions)), float(rng.normal()),
-                      rng.integers(0, 256, (84, 84), dtype=np.uint8), False,
+                      rng.integers(0, 256, config.state_shape, dtype=np.uint8), False,
                       step == TIMING_FRAMES - 2)
     learners: dict[Numerics, Learner] = {}
     clock = _clock(device)
@@ -87,7 +89,7 @@ def update_timer(config: DqnConfig, n_actions: int,
     def measure(numerics: Numerics) -> float:
         if numerics not in learners:
             torch.manual_seed(0)
-            net = QNetwork(config.frame_stack, n_actions).to(device)
+            net = QNetwork(config.frame_stack, n_actions, config.state_size).to(device)
             learners[numerics] = Learner(config, net, replay, threading.Lock(), None, device,
                                          numerics)
             learners[numerics].update()  # the first update allocates and picks kernels
@@ -102,7 +104,9 @@ def acting_timer(frame_stack: int, n_actions: int,
                  device: torch.device) -> Callable[[Numerics], float]:
     """Return ``measure(numerics) -> seconds`` of one acting pass (batch 1, no gradient)."""
     torch.manual_seed(0)
-    state = torch.randint(0, 256, (1, frame_stack, 84, 84), dtype=torch.uint8, device=device)
+    # Timed at the default state size: the choice is cached per CPU, not per input size.
+    state = torch.randint(0, 256, (1, frame_stack, STATE_SIZE, STATE_SIZE), dtype=torch.uint8,
+                          device=device)
     net = QNetwork(frame_stack, n_actions).to(device)
     clock = _clock(device)
 

@@ -31,9 +31,10 @@ by training runs on this task; the others follow common DQN practice (CleanRL / 
 a task that is learned in about 10^5 steps.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
+from line_camera.perception import PerceptionConfig, STATE_SIZE
 from line_follow_contract.settings import ParameterError, setting, Settings
 
 from .numerics import ALL_NAMES
@@ -92,8 +93,11 @@ class DqnConfig(Settings):
                                   0.0, 1e6)
     n_step: int = setting(3, 'Steps of reward summed before bootstrapping (1 = the paper)',
                          1, 100)
-    frame_stack: int = setting(1, 'Consecutive 84x84 frames given to the network (1 = the '
+    frame_stack: int = setting(1, 'Consecutive state frames given to the network (1 = the '
                                  'paper)', 1, 16)
+    state_size: int = setting(STATE_SIZE, 'Side of the square state image in px: the '
+                                          "network's input, line_camera's state_size in the "
+                                          'graph train starts', 8, 1024)
     action_set: str = setting('paper', 'Actions: paper = L0.5 F0.2 R0.5, wide adds '
                                       'forward-and-turn actions', choices=ACTION_SET_NAMES)
     reward: str = setting('precision', 'Reward: paper = Table 2 as written, corrected = '
@@ -142,6 +146,15 @@ class DqnConfig(Settings):
                                    'torch version), measure = time them again now, or one '
                                    'candidate forced', choices=NUMERICS_SETTINGS)
 
+    @property
+    def state_shape(self) -> tuple[int, int]:
+        """Return the shape of one state image: ``(state_size, state_size)``."""
+        return (self.state_size, self.state_size)
+
+    def perception(self, base: PerceptionConfig | None = None) -> PerceptionConfig:
+        """Return ``base`` (default: the defaults) making state images of this config's size."""
+        return replace(base or PerceptionConfig(), state_size=self.state_size)
+
     def check(self) -> None:
         """Refuse empty track lists: no track to train on, none to evaluate on."""
         if not self.train_tracks or not all(self.train_tracks):
@@ -166,6 +179,17 @@ PRESETS: dict[str, dict[str, Any]] = {
         'train_tracks': ['default'],
     },
 }
+
+
+def saved_config(values: dict[str, Any]) -> DqnConfig:
+    """
+    Return the config a checkpoint saved: its retired names ignored, later ones at defaults.
+
+    A checkpoint of an earlier version lacks the parameters added since (``state_size``,
+    say); their defaults are what that version did.
+    """
+    return DqnConfig.from_values(
+        {name: value for name, value in values.items() if name not in RETIRED_PARAMETERS})
 
 
 def preset(name: str, **overrides: Any) -> DqnConfig:

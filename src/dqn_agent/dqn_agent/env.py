@@ -22,9 +22,9 @@ from .reward import EpisodeRules
 
 class LineFollowingEnv(gymnasium.Env):
     """
-    Follow a black line with the camera: observations are stacked 84x84 uint8 frames.
+    Follow a black line with the camera: observations are stacked square uint8 frames.
 
-    Observation ``Box(0, 255, (frame_stack, 84, 84), uint8)``, action ``Discrete(n)`` over the
+    Observation ``Box(0, 255, (frame_stack, state_size, state_size), uint8)``, action ``Discrete(n)`` over the
     config's action set. ``terminated``: the line is lost or |error| > 220 px; ``truncated``:
     ``max_episode_steps`` reached. ``info`` holds ``seen``, ``error_px`` (only while the line
     is seen: no NaN, so infos compare equal), ``progress_m``, ``laps``, ``cross_track_m`` and,
@@ -47,9 +47,9 @@ class LineFollowingEnv(gymnasium.Env):
         self.rules = EpisodeRules(self.config.reward, self.actions,
                                   self.config.max_episode_steps)
         self.task = LineFollowingTask(resolve_track(track) if isinstance(track, str) else track,
-                                      sim_config, perception_config)
-        self.observation_space = spaces.Box(0, 255, (self.config.frame_stack, 84, 84),
-                                            dtype=np.uint8)
+                                      sim_config, self.config.perception(perception_config))
+        self.observation_space = spaces.Box(
+            0, 255, (self.config.frame_stack, *self.config.state_shape), dtype=np.uint8)
         self.action_space = spaces.Discrete(len(self.actions))
         self._frames = FrameStack(self.config.frame_stack)
         self._episode_steps = 0

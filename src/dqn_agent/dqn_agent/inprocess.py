@@ -83,7 +83,8 @@ def train_in_process(config: DqnConfig, run_dir: str | Path, resume: bool = Fals
         while not session.done and not out_of_time():
             plan = session.next_episode()
             if plan.track not in tasks:
-                tasks[plan.track] = LineFollowingTask(resolve_track(plan.track), sim_config)
+                tasks[plan.track] = LineFollowingTask(resolve_track(plan.track), sim_config,
+                                                      session.config.perception())
             observation = tasks[plan.track].reset(seed=plan.seed,
                                                   random_start=plan.random_start)
             while True:

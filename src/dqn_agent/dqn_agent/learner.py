@@ -39,7 +39,7 @@ class Learner:
         self.config = config
         self.numerics = numerics or net.numerics
         self.net = net.set_numerics(self.numerics)
-        self.target = QNetwork(net.in_channels, net.n_actions).to(device)
+        self.target = QNetwork(net.in_channels, net.n_actions, net.size).to(device)
         self.target.set_numerics(self.numerics)
         self.target.load_state_dict(net.state_dict())
         self.target.requires_grad_(False)

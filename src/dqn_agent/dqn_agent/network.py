@@ -1,5 +1,6 @@
 """The paper's convolutional Q-network (Section 2.3, Figure 5)."""
 
+from line_camera.perception import STATE_SIZE
 import torch
 from torch import nn
 from torch.nn import functional
@@ -61,7 +62,7 @@ class FirstConvolution(nn.Conv2d):
 
 class QNetwork(nn.Module):
     """
-    Map stacked 84x84 grayscale frames to one Q-value per action.
+    Map stacked square grayscale frames (``size`` px, 84 by default) to one Q-value per action.
 
     Layers as in the paper: conv 32@8x8 stride 4, conv 64@4x4 stride 2, conv 64@3x3 stride 1,
     each with ReLU, a dense layer of 128 ReLU units and a linear output per action. The
@@ -74,7 +75,7 @@ class QNetwork(nn.Module):
     space-to-depth blocks; the parameters and the state dict are the same either way.
     """
 
-    def __init__(self, in_channels: int, n_actions: int, size: int = 84) -> None:
+    def __init__(self, in_channels: int, n_actions: int, size: int = STATE_SIZE) -> None:
         super().__init__()
         self.in_channels = in_channels
         self.n_actions = n_actions

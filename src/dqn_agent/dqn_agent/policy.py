@@ -59,7 +59,7 @@ class GreedyPolicy:
         self._started = False
 
     def decide(self, state: np.ndarray) -> int:
-        """Return the greedy action index for the next uint8 84x84 frame of the episode."""
+        """Return the greedy action index for the next uint8 square frame of the episode."""
         state = np.asarray(state, dtype=np.uint8)
         stack = self._frames.push(state) if self._started else self._frames.reset(state)
         self._started = True
@@ -78,6 +78,8 @@ class DqnController:
 
     def __init__(self, policy: GreedyPolicy) -> None:
         self.policy = policy
+        # The evaluation makes the state images this size (the network's input).
+        self.state_size = policy.network.size
 
     def reset(self) -> None:
         """Start a new episode."""

@@ -16,6 +16,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Sequence
 
+from line_camera.perception import STATE_SIZE
 import numpy as np
 import torch
 
@@ -76,7 +77,7 @@ class ReplayBuffer:
     next call must be ``start_episode``.
     """
 
-    def __init__(self, capacity: int, frame_shape: tuple[int, int] = (84, 84),
+    def __init__(self, capacity: int, frame_shape: tuple[int, int] = (STATE_SIZE, STATE_SIZE),
                  frame_stack: int = 1, n_step: int = 1, gamma: float = 0.99,
                  seed: int | Sequence[int] = 0,
                  shared: dict[str, torch.Tensor] | None = None) -> None:

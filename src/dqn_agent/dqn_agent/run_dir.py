@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 from .checkpoint import CheckpointError, load_checkpoint, remove_stale_temporaries
-from .config import ConfigError, DqnConfig, RETIRED_PARAMETERS
+from .config import ConfigError, DqnConfig, saved_config
 
 RUNS_DIR = Path('runs')
 LAST_CHECKPOINT = 'last.pt'
@@ -70,7 +70,6 @@ def load_run_config(run_dir: str | os.PathLike) -> DqnConfig:
     path = Path(run_dir) / LAST_CHECKPOINT
     saved = load_checkpoint(path)['config']
     try:
-        return DqnConfig.from_values(
-            {name: value for name, value in saved.items() if name not in RETIRED_PARAMETERS})
+        return saved_config(saved)
     except ConfigError as error:
         raise CheckpointError(f'checkpoint {path} holds an unusable config: {error}') from None

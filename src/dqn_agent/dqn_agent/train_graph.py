@@ -23,7 +23,8 @@ def graph_children(config: DqnConfig, run_dir: Path, record: bool = False,
                    'reset_pose': 'random' if config.random_start else 'start',
                    # The user's own track files, wherever they are, are set at run time.
                    'allow_any_track_path': any(map(track_spec_file, config.train_tracks))}),
-        ChildSpec('line_camera', 'line_camera', 'line_camera', {'use_sim_time': True}),
+        ChildSpec('line_camera', 'line_camera', 'line_camera',
+                  {'use_sim_time': True, 'state_size': config.state_size}),
     ]
     if with_monitor:
         children.append(ChildSpec('line_error_monitor', 'line_error_monitor', 'monitor', monitor))

@@ -3,7 +3,7 @@
 from dataclasses import FrozenInstanceError, replace
 from pathlib import Path
 
-from dqn_agent.config import ConfigError, DqnConfig, preset, PRESETS
+from dqn_agent.config import ConfigError, DqnConfig, preset, PRESETS, saved_config
 from line_follow_contract.settings import parameter_names, parameter_table
 import pytest
 import yaml
@@ -44,6 +44,13 @@ def test_every_parameter_is_described_with_a_range_or_choices():
         if isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool):
             assert spec.bounds[0] <= getattr(defaults, name) <= spec.bounds[1], name
     assert '(one of: mse_half, huber)' in parameter_table(DqnConfig)['loss'].full_description
+
+
+def test_the_config_saved_by_an_earlier_version_gets_the_defaults_of_later_parameters():
+    values = DqnConfig(seed=3).values()
+    del values['state_size']
+    values['bf16_autocast'] = True  # retired
+    assert saved_config(values) == DqnConfig(seed=3)
 
 
 def test_presets():

@@ -14,6 +14,7 @@ from dqn_agent.inprocess import main, train_in_process
 from dqn_agent.policy import make_controller
 from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track_specs import resolve_track
+from line_error_monitor.evaluation import evaluate
 
 
 def quick_config(**overrides) -> DqnConfig:
@@ -51,6 +52,16 @@ def test_same_seed_same_training_steps_and_resume(tmp_path):
         controller.reset()
         linear_x, angular_z = controller.act(observation)
     assert (linear_x, angular_z) in {(0.0, 0.5), (0.2, 0.0), (0.0, -0.5)}
+
+
+def test_a_state_size_of_the_config_is_followed_from_training_to_the_evaluation(tmp_path):
+    config = quick_config(state_size=48, total_steps=300, learning_starts=100)
+    train_in_process(config, tmp_path, report=None)
+    payload = load_checkpoint(tmp_path / 'last.pt')
+    assert payload['network']['size'] == payload['config']['state_size'] == 48
+    controller = make_controller(checkpoint=str(tmp_path / 'last.pt'))
+    result = evaluate(controller, resolve_track('default'), steps=5, laps=None)
+    assert result.episodes[0].steps == 5
 
 
 def test_command_line_help_and_bad_arguments(tmp_path, capsys):

@@ -12,7 +12,7 @@ steps, after ``laps`` laps, or when the line was lost in ``lost_patience`` conse
 (the episode then counts as lost).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib.metadata import entry_points
 import math
 import time
@@ -21,6 +21,7 @@ from typing import Dict, List, Optional, Protocol, Sequence, Tuple
 from fwmr_sim.simulation import SimConfig
 from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track import Track
+from line_camera.perception import PerceptionConfig
 from line_error_monitor.statistics import DEFAULT_MOVING_THRESHOLD_M, TrackingStatistics
 import numpy as np
 
@@ -33,7 +34,12 @@ class EvaluationError(ValueError):
 
 
 class Controller(Protocol):
-    """What the evaluation drives: one command per observed frame."""
+    """
+    What the evaluation drives: one command per observed frame.
+
+    A controller with a ``state_size`` attribute (a DQN policy: its network's input side)
+    gets the observation's state image made that size.
+    """
 
     def reset(self) -> None:
         """Start a new episode."""
@@ -113,6 +119,7 @@ class EpisodeOutcome:
     progress_m: float
     laps: int
     ended: str  # 'steps' (budget used up), 'laps' (target reached) or 'lost'
+    lap_time_s: float = math.nan  # sim time at which the first lap was complete
 
 
 @dataclass
@@ -156,13 +163,22 @@ def evaluate(controller: Controller, track: Track, seeds: Sequence[int] = (0,),
     trace = Trace()
     outcomes = []
     started = time.perf_counter()
-    with LineFollowingTask(track, sim_config, perception_config) as task:
+    with LineFollowingTask(track, sim_config,
+                           _perception_for(controller, perception_config)) as task:
         for episode, seed in enumerate(seeds):
             outcomes.append(_run_episode(task, controller, seed, episode, steps, laps,
                                          lost_patience, statistics, trace))
             statistics.start_episode()
     return EvaluationResult(controller_name, track, statistics, trace, outcomes,
                             time.perf_counter() - started)
+
+
+def _perception_for(controller: Controller, config: Optional[PerceptionConfig]):
+    """Return the perception settings ``controller`` needs: its ``state_size`` if it has one."""
+    state_size = getattr(controller, 'state_size', None)
+    if state_size is None:
+        return config
+    return replace(config or PerceptionConfig(), state_size=state_size)
 
 
 def _run_episode(task: LineFollowingTask, controller: Controller, seed: int, episode: int,
@@ -172,6 +188,7 @@ def _run_episode(task: LineFollowingTask, controller: Controller, seed: int, epi
     controller.reset()
     lost_run = 0
     ended = 'steps'
+    lap_time_s = math.nan
     count = 0
     while count < steps:
         linear_x, angular_z = _command(controller, observation)
@@ -188,6 +205,8 @@ def _run_episode(task: LineFollowingTask, controller: Controller, seed: int, epi
                 (trace.cross_track_m, truth.cross_track_m),
                 (trace.progress_m, truth.progress_m), (trace.laps, truth.laps)):
             column.append(value)
+        if truth.laps >= 1 and math.isnan(lap_time_s):
+            lap_time_s = observation.sim_time
         lost_run = 0 if measurement.seen else lost_run + 1
         if lost_run >= lost_patience:
             ended = 'lost'
@@ -196,7 +215,7 @@ def _run_episode(task: LineFollowingTask, controller: Controller, seed: int, epi
             ended = 'laps'
             break
     truth = observation.ground_truth
-    return EpisodeOutcome(seed, count, truth.progress_m, truth.laps, ended)
+    return EpisodeOutcome(seed, count, truth.progress_m, truth.laps, ended, lap_time_s)
 
 
 def _command(controller: Controller, observation) -> Tuple[float, float]:
