@@ -5,7 +5,9 @@ Subscribes the DQN state ``/line_camera/state`` (mono8, the checkpoint network's
 which the started line_camera is given as ``state_size``) and answers every new frame
 stamp exactly once with a Twist, which is what the simulator's lockstep mode needs. A frame
 whose stamp goes back in time, or comes after a gap, starts a new episode (the frame stack is
-refilled). A missing or unusable checkpoint is a clear error and exit code 1.
+refilled). With no new frame for ``stall_timeout`` s it calls the simulator's reset service,
+and on stop it sends a zero Twist (:class:`line_follow_contract.lockstep.LockstepController`).
+A missing or unusable checkpoint is a clear error and exit code 1.
 
 Unless ``start_graph`` is false it also starts, as child processes, the simulator on ``track``
 (in ``mode``: ``realtime`` to watch, ``lockstep`` to run as fast as the computer allows) and
@@ -20,12 +22,11 @@ import signal
 import sys
 import tempfile
 
-from geometry_msgs.msg import Twist
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
-from line_follow_contract.parameters import declare
+from line_follow_contract.lockstep import LockstepController, LockstepSettings
+from line_follow_contract.message_codecs import stamp_to_ns
 from line_follow_contract.runtime import run_node
-from line_follow_contract.settings import parameter_table, setting, Settings
-from rclpy.node import Node
+from line_follow_contract.settings import parameter_table, setting
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 import torch
@@ -39,7 +40,7 @@ NODE_NAME = 'dqn_drive'
 
 
 @dataclass(frozen=True)
-class DriveSettings(Settings):
+class DriveSettings(LockstepSettings):
     """Every setting of the drive node."""
 
     checkpoint: str = setting('', 'Checkpoint (.pt) whose greedy policy drives')
@@ -64,12 +65,12 @@ class DriveSettings(Settings):
 PARAMETERS = parameter_table(DriveSettings)
 
 
-class DqnDriveNode(Node):
+class DqnDriveNode(LockstepController):
     """Greedy DQN driver: /line_camera/state in, /cmd_vel out, one command per frame."""
 
     def __init__(self, **kwargs) -> None:
-        super().__init__(NODE_NAME, **kwargs)
-        settings = declare(self, DriveSettings)
+        super().__init__(NODE_NAME, DriveSettings, **kwargs)
+        settings = self.settings
         self.policy: GreedyPolicy | None = None
         if settings.checkpoint:
             torch.set_num_threads(settings.torch_threads)
@@ -84,8 +85,6 @@ class DqnDriveNode(Node):
                                    f'{self.policy.network.numerics.name}; state '
                                    f'{self.policy.network.size} px)')
         self._episode_gap_ns = int(settings.episode_gap_s * 1e9)
-        self._last_stamp_ns: int | None = None
-        self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
         self.supervisor: GraphSupervisor | None = None
@@ -114,8 +113,9 @@ class DqnDriveNode(Node):
     def _on_state(self, msg: Image) -> None:
         if self.policy is None:
             return
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if stamp_ns == self._last_stamp_ns:
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        last = self.last_stamp_ns
+        if not self.accept_frame(stamp_ns):
             return
         try:
             state = state_to_ndarray(msg, self.policy.network.size)
@@ -123,22 +123,13 @@ class DqnDriveNode(Node):
             self.get_logger().warning(f'skipping a bad state image: {error}',
                                       throttle_duration_sec=5.0)
             return
-        last = self._last_stamp_ns
         if last is None or stamp_ns < last or stamp_ns - last > self._episode_gap_ns:
             self.policy.reset()
-        self._last_stamp_ns = stamp_ns
-        linear_x, angular_z = self.policy.command(state)
-        self._publish(linear_x, angular_z)
-
-    def _publish(self, linear_x: float, angular_z: float) -> None:
-        twist = Twist()
-        twist.linear.x = linear_x
-        twist.angular.z = angular_z
-        self._cmd_pub.publish(twist)
+        self.publish_command(*self.policy.command(state))
 
     def stop(self) -> None:
         """Send a zero Twist so the robot does not keep the last command; stop the children."""
-        self._publish(0.0, 0.0)
+        super().stop()
         if self.supervisor is not None:
             self.supervisor.stop()
 

@@ -21,6 +21,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
+from std_srvs.srv import Trigger
 import torch
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'drive.yaml'
@@ -86,6 +87,45 @@ def test_answers_each_frame_once_with_the_greedy_command(context, checkpoint):
         node.stop()
         wait_until(executor, lambda: len(commands) == len(frames) + 1)
         assert (commands[-1].linear.x, commands[-1].angular.z) == (0.0, 0.0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        helper.destroy_node()
+
+
+def test_a_stall_resets_the_simulator_once_and_the_next_frame_is_answered(context, checkpoint):
+    node = DqnDriveNode(context=context, parameter_overrides=[
+        rclpy.parameter.Parameter('checkpoint', value=str(checkpoint)),
+        rclpy.parameter.Parameter('start_graph', value=False),
+        rclpy.parameter.Parameter('stall_timeout', value=0.4)])
+    helper = rclpy.create_node('drive_stall_helper', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(helper)
+    commands, resets = [], []
+
+    def reset(request, response):
+        resets.append(time.monotonic())
+        response.success = True
+        return response
+
+    helper.create_service(Trigger, '/fwmr_sim/reset', reset)
+    helper.create_subscription(Twist, '/cmd_vel', commands.append, 10)
+    publisher = helper.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
+    frame = np.full((84, 84), 200, dtype=np.uint8)
+    try:
+        wait_until(executor, lambda: publisher.get_subscription_count() > 0
+                   and helper.count_publishers('/cmd_vel') > 0
+                   and node.reset_client.service_is_ready())
+        publisher.publish(state_message(frame, 1))
+        wait_until(executor, lambda: len(commands) == 1)
+        answered = time.monotonic()
+        wait_until(executor, lambda: resets)
+        assert resets[0] - answered >= 0.3
+        spin_for(executor, 0.3)  # re-armed by the answer: no second reset yet
+        assert len(resets) == 1 and len(commands) == 1  # a stall never re-sends a command
+        publisher.publish(state_message(frame, 1))  # the reset forgot the last stamp
+        wait_until(executor, lambda: len(commands) == 2)
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -40,6 +40,8 @@ from fwmr_sim.track import TrackError
 from fwmr_sim.track_specs import resolve_track
 from geometry_msgs.msg import PointStamped, Twist
 from line_follow_contract.image_conversion import ndarray_to_image
+from line_follow_contract.message_codecs import (encode_track_error,
+                                                 NANOSECONDS_PER_SECOND, stamp_from_ns)
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import run_node
 from line_follow_contract.settings import parameter_table, setting, Settings
@@ -99,12 +101,6 @@ class SimNodeSettings(Settings):
 
 
 PARAMETERS = parameter_table(SimNodeSettings, SimConfig)
-
-
-def stamp_of(seconds: float) -> Time:
-    """Return a ``builtin_interfaces/Time`` for a non-negative time in seconds."""
-    nanoseconds = int(round(seconds * 1e9))
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
 class _ServicesElsewhere:
@@ -302,18 +298,16 @@ class FwmrSimNode(Node):
 
     def _publish_step(self) -> None:
         """Render the current step's frame and publish it with the step's other messages."""
-        header = Header(stamp=stamp_of(self._episode_time_offset + self.sim.sim_time),
+        seconds = self._episode_time_offset + self.sim.sim_time
+        header = Header(stamp=stamp_from_ns(round(seconds * NANOSECONDS_PER_SECOND)),
                         frame_id=CAMERA_FRAME)
         self._image_msg = ndarray_to_image(self.sim.render(), 'rgb8', header)
         self._publish_again()
 
     def _ground_truth_msg(self, stamp: Time) -> PointStamped:
         truth = self.sim.ground_truth()
-        msg = PointStamped(header=Header(stamp=stamp, frame_id=TRACK_FRAME))
-        msg.point.x = truth.cross_track_m
-        msg.point.y = truth.progress_m
-        msg.point.z = float(truth.laps)
-        return msg
+        return encode_track_error(Header(stamp=stamp, frame_id=TRACK_FRAME),
+                                  truth.cross_track_m, truth.progress_m, truth.laps)
 
     def _odometry_msg(self, stamp: Time) -> Odometry:
         state = self.sim.body_state()

@@ -20,7 +20,6 @@ error is logged when first seen and then at most once per ``error_log_interval``
 """
 
 from dataclasses import dataclass
-import math
 import sys
 from typing import List, Optional
 
@@ -29,13 +28,13 @@ from line_camera.perception import (annotate, LineMeasurement, LinePerception,
                                     PerceptionConfig)
 from line_follow_contract.image_conversion import (image_to_mono, image_to_rgb,
                                                    ImageConversionError, ndarray_to_image)
+from line_follow_contract.message_codecs import encode_line_error
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import run_node, ThrottledErrorLog
 from line_follow_contract.settings import parameter_table, setting, Settings
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import Image
-from std_msgs.msg import Header
 
 NODE_NAME = 'line_camera'
 IMAGE_TOPIC = 'camera/image_raw'
@@ -56,15 +55,6 @@ class LineCameraSettings(Settings):
 
 
 PARAMETERS = parameter_table(PerceptionConfig, LineCameraSettings)
-
-
-def error_message(header: Header, error_px: float, x: float, seen: bool) -> PointStamped:
-    """Return a ``/line_error``-layout message: x error, y position, z seen (1.0 / 0.0)."""
-    msg = PointStamped(header=header)
-    msg.point.x = error_px if seen else math.nan
-    msg.point.y = x if seen else math.nan
-    msg.point.z = 1.0 if seen else 0.0
-    return msg
 
 
 class LineCameraNode(Node):
@@ -100,11 +90,12 @@ class LineCameraNode(Node):
         # What a lockstep controller waits for goes out first; the feature most graphs do not
         # use only when someone listens (every message costs the lockstep loop time).
         self._state_pub.publish(ndarray_to_image(state, 'mono8', msg.header))
-        self._error_pub.publish(error_message(msg.header, measurement.error_px,
-                                              measurement.setpoint_x, measurement.seen))
+        self._error_pub.publish(encode_line_error(msg.header, measurement.error_px,
+                                                  measurement.setpoint_x, measurement.seen))
         if self._moment_pub.get_subscription_count() > 0:
-            self._moment_pub.publish(error_message(msg.header, measurement.centroid_error_px,
-                                                   measurement.centroid_x, measurement.seen))
+            self._moment_pub.publish(encode_line_error(
+                msg.header, measurement.centroid_error_px, measurement.centroid_x,
+                measurement.seen))
         if self._debug_pub.get_subscription_count() > 0:
             debug = annotate(image_to_rgb(msg), measurement, self.perception.config)
             self._debug_pub.publish(ndarray_to_image(debug, 'rgb8', msg.header))
