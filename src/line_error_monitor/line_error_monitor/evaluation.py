@@ -4,7 +4,7 @@ Evaluate a controller on a track in lockstep, in one process (core: no rclpy).
 Controllers are plugins (entry-point group ``line_error_monitor.controllers``, each
 ``name = module:factory`` with ``factory(**options: str) -> Controller``), so this module
 imports neither the VNS baseline nor the DQN. The robot drives through
-:class:`fwmr_sim.task.LineFollowingTask`, the in-process twin of the ROS graph, so every run
+:class:`line_error_monitor.task.LineFollowingTask`, the in-process twin of the ROS graph, so every run
 with the same seeds is the same run.
 
 An episode starts at the track's start pose (``reset(seed)``) and ends after ``steps`` control
@@ -19,7 +19,7 @@ import time
 from typing import Dict, List, Optional, Protocol, Sequence, Tuple
 
 from fwmr_sim.simulation import SimConfig
-from fwmr_sim.task import LineFollowingTask
+from line_error_monitor.task import LineFollowingTask
 from fwmr_sim.track import Track
 from line_camera.perception import PerceptionConfig
 from line_error_monitor.statistics import DEFAULT_MOVING_THRESHOLD_M, TrackingStatistics
@@ -45,7 +45,7 @@ class Controller(Protocol):
         """Start a new episode."""
 
     def act(self, observation) -> Tuple[float, float]:
-        """Return ``(linear_x m/s, angular_z rad/s)`` for a ``fwmr_sim.task.Observation``."""
+        """Return ``(linear_x m/s, angular_z rad/s)`` for a ``line_error_monitor.task.Observation``."""
 
 
 def parse_controller_spec(spec: str) -> Tuple[str, Dict[str, str]]:

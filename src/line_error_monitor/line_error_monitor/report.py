@@ -22,6 +22,7 @@ import shlex
 import sys
 from typing import Dict, List, Optional, Sequence
 
+from fwmr_sim.simulation import SimConfig
 from fwmr_sim.track import Track, TrackError
 from fwmr_sim.track_specs import resolve_track
 from line_error_monitor.evaluation import (DEFAULT_LOST_PATIENCE, evaluate, EvaluationError,
@@ -30,7 +31,7 @@ from line_error_monitor.evaluation import (DEFAULT_LOST_PATIENCE, evaluate, Eval
 from line_error_monitor.statistics import (METRIC_DEFINITIONS, PX_PER_M, SUMMARY_KEYS,
                                            WITHIN_THRESHOLDS_PX)
 from line_error_monitor.suite import (EvaluationTrack, resolve_suite, SUITE_LOST_PATIENCE,
-                                      SUITES, SuiteError, summarize, SUMMARY_COLUMNS,
+                                      SuiteError, SUITES, summarize, SUMMARY_COLUMNS,
                                       track_outcome, TrackOutcome)
 from matplotlib.figure import Figure
 import numpy as np
@@ -218,7 +219,7 @@ def _save(figure: Figure, path: Path) -> None:
 
 
 def plot_suite(outcomes: Dict[str, List[TrackOutcome]], path: Path) -> None:
-    """The suite's per-track outcomes: progress (lapped or not) and RMSE px per controller."""
+    """Plot the suite's per-track outcomes: progress (lapped or not), RMSE px per controller."""
     tracks = [outcome.track for outcome in next(iter(outcomes.values()))]
     figure = Figure(figsize=(max(10.0, 0.45 * len(tracks)), 8), dpi=DPI)
     progress_axis, rmse_axis = figure.subplots(2, 1, sharex=True)
@@ -253,9 +254,7 @@ def result_row(result: EvaluationResult) -> Dict[str, object]:
            'track_length_m': result.track.length, 'episodes': len(result.episodes),
            'lost_episodes': result.lost_episodes}
     row.update(result.summary)
-    lap_times = [episode.lap_time_s for episode in result.episodes
-                 if math.isfinite(episode.lap_time_s)]
-    row['lap_time_s'] = float(np.mean(lap_times)) if lap_times else math.nan
+    row['lap_time_s'] = track_outcome(result).lap_time_s
     row['wall_time_s'] = result.wall_time_s
     return row
 
@@ -282,9 +281,35 @@ def _cell(value, spec: str) -> str:
     return format(int(value) if spec == 'd' else value, spec)
 
 
+def suite_section(name: str, results: Sequence[EvaluationResult], notes: Sequence[str],
+                  figure: str) -> List[str]:
+    """Return the Markdown of a suite's summary: one row per controller, notes, the figure."""
+    controllers = list(dict.fromkeys(result.controller for result in results))
+    summaries = {controller: summarize([track_outcome(result) for result in results
+                                        if result.controller == controller])
+                 for controller in controllers}
+    tracks = next(iter(summaries.values()))['tracks']
+    lines = [f'## Suite `{name}`: {tracks} tracks never trained on', '',
+             '| controller | ' + ' | '.join(header for _, header, _ in SUMMARY_COLUMNS) + ' |',
+             '|---|' + '---:|' * len(SUMMARY_COLUMNS)]
+    for controller, summary in summaries.items():
+        lines.append(f'| {controller} | ' + ' | '.join(
+            str(summary[key]) if spec == 's' else _cell(summary[key], spec)
+            for key, _, spec in SUMMARY_COLUMNS) + ' |')
+    lines += ['', 'Completion: laps finished (one per episode) over episodes; progress: the '
+              'mean over tracks of the progress share of one lap; lap time: the median over '
+              'the lapped tracks; px and m figures: medians over tracks (the worst one '
+              'beside); tracks rank by laps finished, then progress, then RMSE px, and the '
+              'median and worst track are the middle and the last of that order. Every track '
+              'is in the extended table below.']
+    lines += [''] + [f'- {note}' for note in notes] + ['', f'![suite outcomes]({figure})', '']
+    return lines
+
+
 def markdown_report(results: Sequence[EvaluationResult], figures: Dict[str, List[str]],
-                    settings: Dict[str, object], command: str) -> str:
-    """Return report.md: setup, Table 4, the extended table, metric definitions, figures."""
+                    settings: Dict[str, object], command: str,
+                    suite: Sequence[str] = ()) -> str:
+    """Return report.md: setup, a suite's summary, Table 4, the extended table, definitions."""
     controllers = list(dict.fromkeys(result.controller for result in results))
     tracks = list(dict.fromkeys(result.track.name for result in results))
     by_key = {(result.track.name, result.controller): result for result in results}
@@ -292,6 +317,7 @@ def markdown_report(results: Sequence[EvaluationResult], figures: Dict[str, List
     lines += [f'- {key}: {value}' for key, value in settings.items()]
     lines += ['- tracks: ' + ', '.join(
         f'`{name}` ({by_key[(name, controllers[0])].track.length:.2f} m)' for name in tracks)]
+    lines += ['', *suite]
     lines += ['', "## Table 4 (the paper's metric): MSE in m^2", '',
               '| track | ' + ' | '.join(controllers) + ' |',
               '|---|' + '---:|' * len(controllers)]
@@ -348,15 +374,26 @@ def _labels(specs: Sequence[str]) -> List[str]:
     return [name if names.count(name) == 1 else spec for name, spec in zip(names, specs)]
 
 
-def run(args, command: str) -> Path:
-    """Check every input, evaluate, and write the report; return the report path."""
-    if args.steps < 1 or args.laps < 0 or args.lost_patience < 1:
-        raise ReportError('--steps and --lost-patience must be >= 1 and --laps >= 0')
-    specs = _controller_specs(args)
+def _evaluation_tracks(args) -> List[EvaluationTrack]:
+    if args.suite is not None:
+        if args.track or args.both_directions:
+            raise ReportError('--suite drives its own tracks: give no --track or '
+                              '--both-directions with it')
+        return resolve_suite(args.suite)
     track_specs = list(args.track or DEFAULT_TRACKS)
     if args.both_directions:
         track_specs += [f'reversed:{spec}' for spec in track_specs]
-    tracks = [resolve_track(spec) for spec in track_specs]
+    return [EvaluationTrack(resolve_track(spec), SimConfig(), 0) for spec in track_specs]
+
+
+def run(args, command: str) -> Path:
+    """Check every input, evaluate, and write the report; return the report path."""
+    if args.lost_patience is None:
+        args.lost_patience = DEFAULT_LOST_PATIENCE if args.suite is None else SUITE_LOST_PATIENCE
+    if args.steps < 1 or args.laps < 0 or args.lost_patience < 1:
+        raise ReportError('--steps and --lost-patience must be >= 1 and --laps >= 0')
+    specs = _controller_specs(args)
+    tracks = _evaluation_tracks(args)
     training_log = read_training_log(args.training_log) if args.training_log else None
     controllers = [load_controller(spec) for spec in specs]
     labels = _labels(specs)
@@ -370,11 +407,13 @@ def run(args, command: str) -> Path:
     results = []
     figures: Dict[str, List[str]] = {'Figure 10a/b: signed error over time': [],
                                      'Figure 10c: driven trajectory': []}
-    for index, track in enumerate(tracks):
+    for index, item in enumerate(tracks):
+        track = item.track
         track_results = []
         for label, controller in zip(labels, controllers):
-            result = evaluate(controller, track, seeds=seeds, steps=args.steps,
-                              laps=args.laps or None, lost_patience=args.lost_patience,
+            result = evaluate(controller, track, seeds=[seed + item.seed_offset for seed in seeds],
+                              steps=args.steps, laps=args.laps or None,
+                              lost_patience=args.lost_patience, sim_config=item.sim_config,
                               controller_name=label)
             summary = result.summary
             print(f'[report] {label} on {track.name}: {summary["progress_m"]:.2f} m, '
@@ -393,15 +432,23 @@ def run(args, command: str) -> Path:
         figures['Figure 9: training (n_step, reward and average reward per episode)'] = [
             'fig9_training.png']
     write_results_csv(results, out / 'results.csv')
+    suite = []
+    if args.suite is not None:
+        plot_suite({label: [track_outcome(result) for result in results
+                            if result.controller == label] for label in labels},
+                   out / 'suite_outcomes.png')
+        suite = suite_section(args.suite, results, [item.note for item in tracks if item.note],
+                              'suite_outcomes.png')
     settings = {'controllers': ', '.join(f'`{label}` = `{spec}`'
                                          for label, spec in zip(labels, specs)),
-                'seeds': ', '.join(map(str, seeds)),
+                'seeds': ', '.join(map(str, seeds)) + (
+                    '' if args.suite is None else " (plus each suite track's floor seed)"),
                 'step budget per episode': args.steps,
                 'lap target': args.laps or 'none',
                 'lost patience (frames)': args.lost_patience,
                 'training log': args.training_log or 'none'}
     report = out / 'report.md'
-    report.write_text(markdown_report(results, figures, settings, command))
+    report.write_text(markdown_report(results, figures, settings, command, suite))
     return report
 
 
@@ -411,7 +458,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         report = run(args, shlex.join(['report', *argv]))
-    except (ReportError, EvaluationError, TrackError) as error:
+    except (ReportError, EvaluationError, TrackError, SuiteError) as error:
         print(f'report: error: {error}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -7,6 +7,7 @@ import textwrap
 from line_error_monitor.evaluation import (evaluate, EvaluationError, load_controller,
                                            parse_controller_spec)
 from line_error_monitor.report import main
+from line_error_monitor.suite import SUITES, SuiteTrack
 from matplotlib.image import imread
 import pytest
 
@@ -202,6 +203,42 @@ def test_report_on_a_small_run(fake_plugins, tmp_path, capsys):
         assert f']({png})' in report
 
 
+def test_report_suite_summarizes_each_controller_side_by_side(fake_plugins, tmp_path, capsys,
+                                                              monkeypatch):
+    # A three-track cut of the suite, each kind of entry once, on a small step budget.
+    monkeypatch.setitem(SUITES, 'generalization', (
+        SuiteTrack('shipped:bean_thin'),
+        SuiteTrack('nosuchkind:1', randomize_floor=True, floor_seed=3,
+                   fallback='reversed:shipped:zigzag'),
+        SuiteTrack('seed:1001', line_width=0.012)))
+    out = tmp_path / 'out'
+    code = main(['--suite', 'generalization', '--controller', 'fake_follow', '--controller',
+                 'fake_parked', '--steps', '15', '--out', str(out)])
+    assert code == 0, capsys.readouterr().err
+    rows = list(csv.DictReader((out / 'results.csv').open()))
+    assert [row['track'] for row in rows[::2]] == [
+        'bean_thin 1.5 cm', 'reversed:zigzag 2.5 cm rnd floor', 'seed:1001 1.2 cm']
+    assert all(row['lap_time_s'] == 'nan' for row in rows)  # 15 steps lap nothing
+    report = (out / 'report.md').read_text()
+    assert 'lost patience (frames): 60' in report
+    summary = _table_after(report, '## Suite `generalization`: 3 tracks never trained on')
+    assert summary[0] == [
+        'controller', 'completion (laps / tracks)', 'progress (mean share of a lap)',
+        'lap time s (median of lapped)', 'RMSE px (median)', 'RMSE px (worst)',
+        'within +-100 px (mean)', 'within +-100 px (worst)', 'cross-track MAE m (median)',
+        'cross-track RMSE m (median)', 'median track', 'worst track']
+    assert [line[0] for line in summary[2:]] == ['fake_follow', 'fake_parked']
+    follow, parked = summary[2:]
+    assert follow[1] == parked[1] == '0%' and follow[3] == 'n/a'
+    assert follow[2] != '0%' and parked[2] == '0%'
+    assert parked[-1].startswith(('bean_thin', 'reversed:zigzag', 'seed:1001'))
+    assert 'nosuchkind:1 is not a known track kind here' in report
+    assert imread(out / 'suite_outcomes.png')[..., :3].std() > 0.05
+    assert '](suite_outcomes.png)' in report
+    extended = _table_after(report, '## Extended results')
+    assert {'cross-track MAE m', 'lap time s'} <= set(extended[0])
+
+
 def test_report_default_training_log_is_optional(fake_plugins, tmp_path):
     out = tmp_path / 'out'
     assert main(['--controller', 'fake_parked', '--track', 'default', '--steps', '3',
@@ -219,6 +256,8 @@ def test_report_default_training_log_is_optional(fake_plugins, tmp_path):
     (['--training-log', 'missing.csv'], 'cannot read training log missing.csv'),
     (['--steps', '0'], '--steps'),
     (['--steps', 'many'], "invalid int value: 'many'"),
+    (['--suite', 'generalization', '--track', 'default'], '--suite drives its own tracks'),
+    (['--suite', 'easy'], "invalid choice: 'easy'"),
 ])
 def test_report_bad_inputs_give_one_error_line(fake_plugins, tmp_path, capsys, monkeypatch,
                                                arguments, message):
