@@ -21,7 +21,8 @@ import sys
 import time
 import traceback
 
-from line_follow_contract.runtime import end_node, make_executor, parameter_help, prepare_process
+from line_follow_contract.runtime import end_node, make_executor, prepare_process
+from line_follow_contract.settings import parameter_help
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
@@ -33,7 +34,7 @@ from .run_dir import choose_run_dir, load_run_config, TrainingError
 from .schedules import LearnerError
 from .supervisor import ChildError, describe_exit, GraphSupervisor
 from .train_graph import graph_children
-from .train_node import DqnTrainNode, hyperparameter_table, NODE_PARAMETERS
+from .train_node import DqnTrainNode, PARAMETERS
 from .training import TrainingSession
 
 STARTUP_TIMEOUT_S = 60.0
@@ -47,7 +48,7 @@ def _parse_arguments(argv) -> argparse.Namespace:
                     'Hyperparameters are ROS parameters: --ros-args -p name:=value or '
                     '--params-file FILE (defaults: share/dqn_agent/config/train.yaml).',
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=parameter_help({**hyperparameter_table('default'), **NODE_PARAMETERS}))
+        epilog=parameter_help(PARAMETERS))
     parser.add_argument('--run-dir', type=Path,
                         help='where logs and checkpoints go (default: runs/<date-time>)')
     parser.add_argument('--resume', nargs='?', const='latest', metavar='RUN_DIR',
@@ -80,7 +81,7 @@ def _wait_and_train(node: DqnTrainNode, executor, bar: ProgressBar, stop_signal:
                       'fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
         executor.spin_once(timeout_sec=0.1)
     if node.stop_reason is None and not stop_signal:
-        node.create_timer(node.settings['progress_period'], lambda: bar.show(node.session))
+        node.create_timer(node.settings.progress_period, lambda: bar.show(node.session))
         node.begin_episode()
     while rclpy.ok() and node.stop_reason is None and not stop_signal:
         executor.spin_once(timeout_sec=0.1)

@@ -8,17 +8,17 @@ pose and calling its reset service; a stall resets it again. The command line ar
 (children, run directory, signals, checkpoints on the way out) is ``dqn_agent.train_cli``.
 """
 
+from dataclasses import dataclass
 import math
 import time
 from typing import Optional
 
 from geometry_msgs.msg import PointStamped, Twist
-from line_camera.parameters import declare_parameters
 from line_camera.perception import LineMeasurement
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import ThrottledErrorLog
-from line_follow_contract.settings import parameter_table
+from line_follow_contract.settings import parameter_table, setting, Settings
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -31,16 +31,28 @@ from .train_graph import SIM_NODE
 from .training import Decision, TrainingSession
 
 NODE_NAME = 'dqn_agent'
-# Parameters of the node itself (the DQN hyperparameters come from DqnConfig).
-NODE_PARAMETERS = {
-    'stall_timeout': (5.0, 'Seconds without a new frame before the episode is cut off and the '
-                           'simulator reset', (0.1, 3600.0)),
-    'reset_service': (f'{SIM_NODE}/reset', 'std_srvs/Trigger service that starts an episode',
-                      None),
-    'simulator_node': (SIM_NODE, 'Node whose track and seed parameters are set before each '
-                       'reset', None),
-    'progress_period': (0.5, 'Seconds between progress bar updates', (0.05, 60.0)),
-}
+
+
+@dataclass(frozen=True)
+class TrainNodeSettings(Settings):
+    """The node's own settings; the DQN hyperparameters are ``DqnConfig``."""
+
+    stall_timeout: float = setting(
+        5.0, 'Seconds without a new frame before the episode is cut off and the simulator reset',
+        0.1, 3600.0)
+    reset_service: str = setting(f'{SIM_NODE}/reset',
+                                 'std_srvs/Trigger service that starts an episode')
+    simulator_node: str = setting(
+        SIM_NODE, 'Node whose track and seed parameters are set before each reset')
+    progress_period: float = setting(0.5, 'Seconds between progress bar updates', 0.05, 60.0)
+
+
+def train_parameter_table(preset_name: str) -> dict:
+    """Return the node's parameter table: the preset's hyperparameters, then its own."""
+    return parameter_table(preset(preset_name), TrainNodeSettings)
+
+
+PARAMETERS = train_parameter_table('default')
 # Frames of different stamps kept while their other half is on its way.
 MAX_PENDING_FRAMES = 8
 # Seconds between two log lines about one kind of bad state image (as line_camera's default).
@@ -69,11 +81,6 @@ class _GroundTruth:
         self.laps = msg.point.z
 
 
-def hyperparameter_table(preset_name: str) -> dict:
-    """Return the DQN hyperparameters as a parameter table, with the preset's defaults."""
-    return parameter_table(preset(preset_name))
-
-
 def measurement_from_msg(msg: PointStamped) -> LineMeasurement:
     """Turn a ``/line_error`` message back into a LineMeasurement (see ARCHITECTURE.md)."""
     seen = msg.point.z > 0.5 and math.isfinite(msg.point.x)
@@ -89,7 +96,7 @@ class DqnTrainNode(Node):
                  **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self.config = declare(self, DqnConfig, preset(config_preset))
-        self.settings = declare_parameters(self, NODE_PARAMETERS)
+        self.settings = declare(self, TrainNodeSettings)
         self.session = session
         self._frames: dict = {}
         self._last_stamp = -1
@@ -106,10 +113,10 @@ class DqnTrainNode(Node):
         self.create_subscription(PointStamped, 'line_error', self._on_error, 10)
         self.create_subscription(PointStamped, 'ground_truth/track_error',
                                  self._on_ground_truth, 10)
-        self._reset_client = self.create_client(Trigger, self.settings['reset_service'])
+        self._reset_client = self.create_client(Trigger, self.settings.reset_service)
         self._sim_parameters = self.create_client(
-            SetParameters, f"{self.settings['simulator_node']}/set_parameters")
-        self.create_timer(min(1.0, self.settings['stall_timeout'] / 4), self._check_stall)
+            SetParameters, f'{self.settings.simulator_node}/set_parameters')
+        self.create_timer(min(1.0, self.settings.stall_timeout / 4), self._check_stall)
 
     # --- frames -------------------------------------------------------------------------
     def _frame(self, stamp) -> Optional[_Frame]:
@@ -227,10 +234,10 @@ class DqnTrainNode(Node):
         if not self.started or self.stop_reason is not None:
             return
         silent = time.monotonic() - self._last_frame_time
-        if silent < self.settings['stall_timeout']:
+        if silent < self.settings.stall_timeout:
             return
         if not self._reset_client.service_is_ready():
-            self.get_logger().warn(f"waiting for {self.settings['reset_service']}",
+            self.get_logger().warn(f'waiting for {self.settings.reset_service}',
                                    throttle_duration_sec=10.0)
             return
         if self.session.in_episode:

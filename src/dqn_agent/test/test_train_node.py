@@ -9,7 +9,7 @@ from dqn_agent.config import DqnConfig
 from dqn_agent.progress_bar import ProgressBar
 from dqn_agent.train_cli import _failure, _parse_arguments, _signal_stop, ERROR_LOG, main
 from dqn_agent.train_graph import graph_children
-from dqn_agent.train_node import NODE_PARAMETERS
+from dqn_agent.train_node import PARAMETERS
 import pytest
 
 
@@ -53,7 +53,7 @@ def test_help_lists_every_hyperparameter_and_node_parameter(capsys):
         main(['train', '--help'])
     assert exit_info.value.code == 0
     text = capsys.readouterr().out
-    for name in [*parameter_names(DqnConfig), *NODE_PARAMETERS]:
+    for name in PARAMETERS:
         assert f'\n  {name} = ' in text, name
     assert "\n  numerics = 'auto': " in text
 
