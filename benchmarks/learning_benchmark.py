@@ -24,10 +24,10 @@ from dqn_agent.inprocess import parse_assignment, train_in_process
 from dqn_agent.policy import make_controller
 from dqn_agent.reward import episode_terminated, REWARDS
 from fwmr_sim.simulation import SimConfig
-from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track_specs import resolve_track
 from line_camera.vns import VnsController
 from line_error_monitor.statistics import TrackingStatistics
+from line_error_monitor.task import LineFollowingTask
 from line_follow_contract.actions import PAPER_ACTIONS
 
 EVAL_TRACKS = ('default', 'seed:1001', 'seed:1002', 'seed:1003')

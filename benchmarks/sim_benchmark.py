@@ -19,9 +19,9 @@ import statistics
 import time
 
 from fwmr_sim.simulation import FwmrSimulation, SimConfig
-from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track_specs import resolve_track
 from geometry_msgs.msg import Twist, Vector3
+from line_error_monitor.task import LineFollowingTask
 import numpy as np
 
 # The motions the rate sweep checks: straight, in-place turns both ways, two arcs.

@@ -1,17 +1,17 @@
 """
 A Gymnasium environment of the line-following task, built from the same cores as training.
 
-``LineFollowingEnv`` wraps ``fwmr_sim.task.LineFollowingTask`` (simulator + perception), the
-action set and ``EpisodeRules`` (reward, termination, truncation), so a policy trained here by
-any library sees exactly what the ``train`` node's agent sees.
+``LineFollowingEnv`` wraps ``line_error_monitor.task.LineFollowingTask`` (simulator +
+perception), the action set and ``EpisodeRules`` (reward, termination, truncation), so a policy
+trained here by any library sees exactly what the ``train`` node's agent sees.
 """
 
 from typing import Any
 
-from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track_specs import resolve_track
 import gymnasium
 from gymnasium import spaces
+from line_error_monitor.task import LineFollowingTask
 from line_follow_contract.actions import action_set
 import numpy as np
 

@@ -18,9 +18,9 @@ import time
 from typing import Any, Callable
 
 from fwmr_sim.simulation import SimConfig
-from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track import TrackError
 from fwmr_sim.track_specs import resolve_track
+from line_error_monitor.task import LineFollowingTask
 from line_follow_contract.settings import parameter_names
 import yaml
 

@@ -12,9 +12,9 @@ from dqn_agent.checkpoint import load_checkpoint
 from dqn_agent.config import DqnConfig
 from dqn_agent.inprocess import main, train_in_process
 from dqn_agent.policy import make_controller
-from fwmr_sim.task import LineFollowingTask
 from fwmr_sim.track_specs import resolve_track
 from line_error_monitor.evaluation import evaluate
+from line_error_monitor.task import LineFollowingTask
 
 
 def quick_config(**overrides) -> DqnConfig:

@@ -4,8 +4,8 @@ Evaluate a controller on a track in lockstep, in one process (core: no rclpy).
 Controllers are plugins (entry-point group ``line_error_monitor.controllers``, each
 ``name = module:factory`` with ``factory(**options: str) -> Controller``), so this module
 imports neither the VNS baseline nor the DQN. The robot drives through
-:class:`line_error_monitor.task.LineFollowingTask`, the in-process twin of the ROS graph, so every run
-with the same seeds is the same run.
+:class:`line_error_monitor.task.LineFollowingTask`, the in-process twin of the ROS graph, so
+every run with the same seeds is the same run.
 
 An episode starts at the track's start pose (``reset(seed)``) and ends after ``steps`` control
 steps, after ``laps`` laps, or when the line was lost in ``lost_patience`` consecutive frames
@@ -19,10 +19,10 @@ import time
 from typing import Dict, List, Optional, Protocol, Sequence, Tuple
 
 from fwmr_sim.simulation import SimConfig
-from line_error_monitor.task import LineFollowingTask
 from fwmr_sim.track import Track
 from line_camera.perception import PerceptionConfig
 from line_error_monitor.statistics import DEFAULT_MOVING_THRESHOLD_M, TrackingStatistics
+from line_error_monitor.task import LineFollowingTask
 import numpy as np
 
 ENTRY_POINT_GROUP = 'line_error_monitor.controllers'
@@ -45,7 +45,7 @@ class Controller(Protocol):
         """Start a new episode."""
 
     def act(self, observation) -> Tuple[float, float]:
-        """Return ``(linear_x m/s, angular_z rad/s)`` for a ``line_error_monitor.task.Observation``."""
+        """Return ``(linear_x m/s, angular_z rad/s)`` for a :class:`~.task.Observation`."""
 
 
 def parse_controller_spec(spec: str) -> Tuple[str, Dict[str, str]]:

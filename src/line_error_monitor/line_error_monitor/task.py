@@ -4,7 +4,8 @@ The line-following task in one process: the simulator and the line perception, n
 :class:`LineFollowingTask` is the in-process twin of the ROS graph ``fwmr_sim`` ->
 ``line_camera``: each step drives the robot one control period, renders the camera frame and
 measures the line in it exactly as the ``line_camera`` node does. The Gymnasium environment,
-the evaluation harness and the benchmarks are built on it.
+the evaluation harness and the benchmarks are built on it. It lives here, in the lowest
+package that depends on both the simulator and the perception, so neither depends on the other.
 """
 
 from dataclasses import dataclass

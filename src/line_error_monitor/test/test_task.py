@@ -4,8 +4,8 @@ import math
 
 from fwmr_sim.builtin_tracks import builtin_track
 from fwmr_sim.simulation import SimConfig
-from fwmr_sim.task import LineFollowingTask
 from line_camera.perception import measure_line, PerceptionConfig, preprocess_state
+from line_error_monitor.task import LineFollowingTask
 import numpy as np
 import pytest
 
