@@ -23,7 +23,11 @@ fwmr_sim:
     camera_tilt: 0.96
     camera_vertical_fov: 0.96
     floor_resolution: 0.002
+    randomize_line_width: false
     randomize_floor: false
+    randomize_lighting: false
+    randomize_camera: false
+    randomize_motion: false
     seed: 0
     start_lateral_noise: 0.02
     start_yaw_noise: 0.15

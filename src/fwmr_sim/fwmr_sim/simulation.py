@@ -8,18 +8,20 @@ default 50 Hz physics rate (5 substeps of 20 ms) was chosen by measurement: it i
 the fewest substeps, at which the robot's motion stays within 3 % of the commanded Twist (40 Hz:
 3.5 %, 20 Hz: 5 %; faster rates scrub more in place: 60 Hz 3.6 %, 240 Hz 5.9 %; the wheels'
 friction is tuned for 50 Hz; ``benchmarks/sim_benchmark.py`` sweeps it).
-Everything that is random (the start pose, the floor's appearance) comes from one
-``numpy.random.Generator`` per instance, seeded by ``SimConfig.seed`` or ``reset(seed=...)``;
-same seed and same commands give a bit-identical trajectory.
+Everything that is random comes from two ``numpy.random.Generator`` per instance, both seeded
+by ``SimConfig.seed`` or ``reset(seed=...)``: one for the start pose, one for the domain
+randomization (the ``randomize_*`` settings, drawn at every reset, and the motion noise drawn
+at every step), so switching a part on does not move the start poses; same seed and same
+commands give a bit-identical trajectory. With every ``randomize_*`` off the world is the
+plain one: the track's line (or a track file's own image) on the floor, the nominal camera.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import tempfile
 from typing import Optional, Tuple
 
-from fwmr_sim import robot
-from fwmr_sim.floor_appearance import randomize_floor
+from fwmr_sim import floor_appearance, robot
 from fwmr_sim.quiet_pybullet import direct_client, pybullet
 from fwmr_sim.rendering import (CameraModel, CameraPose, floor_visual_shape, FloorTexture,
                                 make_renderer, RENDERERS)
@@ -37,6 +39,13 @@ FLOOR_GREY = 230
 LINE_GREY = 25
 # The floor raster extends this far beyond the line: more than the camera sees from the line.
 FLOOR_MARGIN = 0.75
+# Camera jitter: mount height (m) and tilt (rad) move by up to this much per episode.
+CAMERA_HEIGHT_JITTER = 0.005
+CAMERA_TILT_JITTER = math.radians(2.0)
+# Wheel slip: each wheel's speed is off by up to this fraction per episode, and by a normal
+# noise of this standard deviation (fraction of the command) at every step.
+WHEEL_SLIP = 0.05
+COMMAND_NOISE = 0.05
 
 
 @dataclass(frozen=True)
@@ -73,9 +82,20 @@ class SimConfig(Settings):
         0.96, 'camera vertical field of view (rad); square pixels', 0.1, 2.5)
     floor_resolution: float = setting(
         0.002, 'metres per pixel of the floor raster the camera sees', 0.0005, 0.02)
+    randomize_line_width: bool = setting(
+        False, 'draw a line width from 1.2-5 cm at every reset (tracks painted from their '
+        "centreline; a track file's image keeps its own); renderer 'fast' only")
     randomize_floor: bool = setting(
-        False, 'give the floor a new random appearance (brightness, noise, line shade) at '
+        False, 'give the floor new line and floor grey levels, blotches, stains and grain at '
         "every reset; renderer 'fast' only")
+    randomize_lighting: bool = setting(
+        False, 'draw a lighting gain (0.7-1.3) and a smooth brightness gradient across the '
+        'image at every reset')
+    randomize_camera: bool = setting(
+        False, 'jitter the camera height (+-5 mm) and tilt (+-2 deg) at every reset')
+    randomize_motion: bool = setting(
+        False, 'wheel slip: each wheel off by up to 5 % per episode, plus 5 % command noise '
+        'per step')
     seed: int = setting(
         0, 'seed of the random start poses and floor appearances', 0, 2**31 - 1)
     start_lateral_noise: float = setting(
@@ -85,14 +105,20 @@ class SimConfig(Settings):
 
     def check(self) -> None:
         """Reject a randomized floor with TinyRenderer, a camera that sees the horizon."""
-        if self.randomize_floor and self.renderer != 'fast':
-            raise ParameterError("randomize_floor needs renderer 'fast': PyBullet's "
-                                 'TinyRenderer keeps drawing the first texture it was given')
+        if self.randomizes_floor and self.renderer != 'fast':
+            raise ParameterError("randomize_floor and randomize_line_width need renderer 'fast': "
+                                 "PyBullet's TinyRenderer keeps drawing the first texture it "
+                                 'was given')
         if self.camera_tilt - self.camera_vertical_fov / 2.0 < MIN_TOP_ROW_DEPRESSION:
             raise ParameterError(
                 f'camera_tilt {self.camera_tilt:.3f} rad with camera_vertical_fov '
                 f'{self.camera_vertical_fov:.3f} rad would see the horizon: keep '
                 f'camera_tilt - camera_vertical_fov / 2 >= {MIN_TOP_ROW_DEPRESSION:.3f} rad')
+
+    @property
+    def randomizes_floor(self) -> bool:
+        """Tell whether any randomized part changes the floor raster."""
+        return self.randomize_line_width or self.randomize_floor
 
     @property
     def substeps(self) -> int:
@@ -140,7 +166,7 @@ class FwmrSimulation:
     def __init__(self, track: Track, config: Optional[SimConfig] = None):
         self.track = track
         self.config = config or SimConfig()
-        self.camera = self.config.camera_model()
+        self.camera = self._nominal_camera = self.config.camera_model()
         self._work_dir = tempfile.TemporaryDirectory(prefix='fwmr_sim_')
         self._client = direct_client()
         try:
@@ -148,8 +174,14 @@ class FwmrSimulation:
         except BaseException:
             self.close()
             raise
-        self._rng = np.random.default_rng(self.config.seed)
+        self._seed(self.config.seed)
+        self._lighting: np.ndarray | None = None
+        self._wheel_gains = np.ones(2)
         self.reset()
+
+    def _seed(self, seed: int) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._world_rng = np.random.default_rng([seed, 1])
 
     def _build_world(self) -> None:
         client = self._client
@@ -158,10 +190,22 @@ class FwmrSimulation:
             fixedTimeStep=config.control_period / config.substeps, enableConeFriction=0,
             deterministicOverlappingPairs=1)
         client.setGravity(0.0, 0.0, -GRAVITY)
-        image, origin = self.track.rasterize(config.floor_resolution, FLOOR_MARGIN, FLOOR_GREY,
-                                             LINE_GREY, antialias=True)
-        self.floor = FloorTexture(image, tuple(origin), config.floor_resolution)
-        self._line_mask = image < (FLOOR_GREY + LINE_GREY) // 2
+        own = self.track.floor
+        if own is None:
+            widest = (floor_appearance.LINE_WIDTH_RANGE[1] if config.randomize_line_width
+                      else self.track.line_width)
+            self._band = self.track.line_band(config.floor_resolution, FLOOR_MARGIN,
+                                              0.5 * widest)
+            self.floor = FloorTexture(self._paint(self.track.line_width), self._band.origin,
+                                      config.floor_resolution)
+            self._levels = (float(LINE_GREY), float(FLOOR_GREY))
+        else:
+            self._band = None
+            self.floor = FloorTexture(own.image, tuple(own.origin), own.resolution)
+            # A sample of the pixels is enough for the two typical shades.
+            sample = own.line_mask[::7, ::7]
+            grey = own.image[::7, ::7]
+            self._levels = (float(np.median(grey[sample])), float(np.median(grey[~sample])))
         floor_body = client.createMultiBody(
             baseMass=0.0,
             baseCollisionShapeIndex=client.createCollisionShape(pybullet.GEOM_PLANE),
@@ -184,11 +228,11 @@ class FwmrSimulation:
         ``seed`` re-seeds this instance's generator first (otherwise it continues). A random
         start takes a uniform arc length on the track, then a lateral offset and a heading error
         uniform within ``start_lateral_noise`` and ``start_yaw_noise``. ``pose`` (x, y, yaw),
-        when given, is used as it is. The robot starts at rest, sim time 0, progress 0; with
-        ``randomize_floor`` the floor looks new.
+        when given, is used as it is. The robot starts at rest, sim time 0, progress 0; the
+        parts of the world that ``randomize_*`` switch on are drawn anew.
         """
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
+            self._seed(seed)
         if pose is not None:
             x, y, yaw = pose
         elif random_start:
@@ -198,16 +242,42 @@ class FwmrSimulation:
             yaw += self._rng.uniform(-1.0, 1.0) * self.config.start_yaw_noise
         else:
             x, y, yaw = self.track.start
-        if self.config.randomize_floor:
-            self._renderer.set_floor(FloorTexture(
-                randomize_floor(self.floor.image, self._line_mask, self._rng),
-                self.floor.origin, self.floor.resolution))
+        self._randomize_world()
         self._client.restoreState(self._rest_state)
         self._robot.place(float(x), float(y), math.atan2(math.sin(yaw), math.cos(yaw)))
         self._moved()
         self._steps = 0
         self._progress_m = 0.0
         self._last_arc_length = self.track.progress(float(x), float(y))
+
+    def _paint(self, line_width: float) -> np.ndarray:
+        return self._band.paint(line_width, FLOOR_GREY, LINE_GREY, antialias=True)
+
+    def _randomize_world(self) -> None:
+        """Draw this episode's floor, lighting, camera pose and wheel slip (the parts on)."""
+        config, rng = self.config, self._world_rng
+        if config.randomizes_floor:
+            image = self.floor.image
+            if config.randomize_line_width and self._band is not None:
+                image = self._paint(rng.uniform(*floor_appearance.LINE_WIDTH_RANGE))
+            if config.randomize_floor:
+                image = floor_appearance.shade_floor(image, self._levels, rng)
+                image += floor_appearance.texture_offsets(image.shape, self.floor.resolution,
+                                                          rng)
+            self._renderer.set_floor(FloorTexture(floor_appearance.to_grey_levels(image),
+                                                  self.floor.origin, self.floor.resolution))
+        if config.randomize_lighting:
+            self._lighting = floor_appearance.lighting_gain(self.camera.width,
+                                                            self.camera.height, rng)
+        if config.randomize_camera:
+            nominal = self._nominal_camera
+            lowest = self.camera.vertical_fov / 2.0 + MIN_TOP_ROW_DEPRESSION
+            self.camera = replace(
+                nominal,
+                mount_height=nominal.mount_height + rng.uniform(-1.0, 1.0) * CAMERA_HEIGHT_JITTER,
+                tilt=max(lowest, nominal.tilt + rng.uniform(-1.0, 1.0) * CAMERA_TILT_JITTER))
+        if config.randomize_motion:
+            self._wheel_gains = 1.0 + rng.uniform(-WHEEL_SLIP, WHEEL_SLIP, 2)
 
     def step(self, linear_x: float, angular_z: float) -> None:
         """
@@ -218,7 +288,10 @@ class FwmrSimulation:
         """
         linear_x, angular_z = robot.validate_command(
             linear_x, angular_z, self.config.max_linear_speed, self.config.max_angular_speed)
-        self._robot.command_wheels(*robot.wheel_speeds(linear_x, angular_z))
+        wheels = np.array(robot.wheel_speeds(linear_x, angular_z))
+        if self.config.randomize_motion:
+            wheels *= self._wheel_gains * (1.0 + self._world_rng.normal(0.0, COMMAND_NOISE, 2))
+        self._robot.command_wheels(float(wheels[0]), float(wheels[1]))
         for _ in range(self.config.substeps):
             self._client.stepSimulation()
         self._moved()
@@ -234,7 +307,10 @@ class FwmrSimulation:
 
     def render(self) -> np.ndarray:
         """Return the camera image at the current pose, (H, W, 3) rgb uint8."""
-        return self._renderer.render(self.camera_pose())
+        frame = self._renderer.render(self.camera_pose())
+        if self._lighting is not None:
+            return floor_appearance.apply_lighting(frame, self._lighting)
+        return frame
 
     def camera_pose(self) -> CameraPose:
         """Return the camera's optical frame in the world."""

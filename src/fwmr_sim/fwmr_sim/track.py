@@ -24,6 +24,7 @@ Core module: numpy and OpenCV only; no ROS.
 from dataclasses import dataclass
 from functools import cached_property
 import math
+from typing import NamedTuple
 
 import cv2
 from fwmr_sim.segment_grid import CHUNK_ELEMENTS, SegmentGrid, Segments
@@ -341,6 +342,17 @@ class Track:
         ``antialias=True`` edge pixels blend the two by their approximate coverage
         (``line_width / 2 - distance + 0.5 px``, clipped to [0, 1]).
         """
+        band = self.line_band(resolution, margin, 0.5 * self.line_width)
+        return band.paint(self.line_width, floor_value, line_value, antialias), band.origin
+
+    def line_band(self, resolution: float, margin: float, reach: float) -> 'LineBand':
+        """
+        Return the pixels of a :meth:`rasterize` grid near the line, with their distances.
+
+        The grid covers :meth:`bounds` ``(margin)`` at ``resolution`` m/px; the band holds
+        every pixel whose centre is within ``reach`` m of the centreline (and a few more).
+        Painting it again at another width costs only the band, not the whole raster.
+        """
         if not (math.isfinite(resolution) and resolution > 0.0):
             raise TrackError(f'track {self.name!r}: resolution must be positive')
         xmin, ymin, xmax, ymax = self.bounds(margin)
@@ -351,26 +363,47 @@ class Track:
             raise TrackError(
                 f'track {self.name!r}: a {width}x{height} px raster at {resolution} m/px is '
                 f'over the {MAX_IMAGE_PIXELS // 1_000_000} megapixel limit')
-        image = np.full((height, width), floor_value, dtype=np.uint8)
         # cv2's thick lines are only roughly as wide as asked; they just mark the band of
         # pixels whose exact distance to the centreline is then computed.
-        half_width = 0.5 * self.line_width / resolution
         band = np.zeros((height, width), dtype=np.uint8)
         cols = (self.centreline[:, 0] - xmin) / resolution - 0.5
         rows = height - 0.5 - (self.centreline[:, 1] - ymin) / resolution
         vertices = np.round(np.stack([cols, rows], axis=1) * (1 << _RASTER_SHIFT))
         cv2.polylines(band, [vertices.astype(np.int32)], self.closed, 1,
-                      thickness=2 * math.ceil(half_width) + 3, lineType=cv2.LINE_8,
+                      thickness=2 * math.ceil(reach / resolution) + 3, lineType=cv2.LINE_8,
                       shift=_RASTER_SHIFT)
         band_rows, band_cols = np.nonzero(band)
         _, _, lateral = self._locate_many(xmin + (band_cols + 0.5) * resolution,
                                           ymin + (height - band_rows - 0.5) * resolution)
-        distance = np.abs(lateral) / resolution
+        return LineBand((height, width), (xmin, ymin), resolution, band_rows, band_cols,
+                        np.abs(lateral) / resolution)
+
+
+class LineBand(NamedTuple):
+    """
+    Raster pixels near a line, to paint it at any width (see :meth:`Track.line_band`).
+
+    ``shape``, ``origin`` and ``resolution`` describe the grid; ``rows``, ``cols`` and
+    ``distance`` (to the centreline, in pixels) its pixels near the line.
+    """
+
+    shape: tuple[int, int]
+    origin: tuple[float, float]
+    resolution: float
+    rows: np.ndarray
+    cols: np.ndarray
+    distance: np.ndarray
+
+    def paint(self, line_width: float, floor_value: int, line_value: int,
+              antialias: bool) -> np.ndarray:
+        """Return the (H, W) uint8 raster of a line ``line_width`` m wide (see rasterize)."""
+        image = np.full(self.shape, floor_value, dtype=np.uint8)
+        half_width = 0.5 * line_width / self.resolution
         if antialias:
-            coverage = np.clip(half_width - distance + 0.5, 0.0, 1.0)
+            coverage = np.clip(half_width - self.distance + 0.5, 0.0, 1.0)
             shade = floor_value + coverage * (float(line_value) - floor_value)
-            image[band_rows, band_cols] = np.rint(shade).astype(np.uint8)
+            image[self.rows, self.cols] = np.rint(shade).astype(np.uint8)
         else:
-            inside = distance <= half_width
-            image[band_rows[inside], band_cols[inside]] = line_value
-        return image, (xmin, ymin)
+            inside = self.distance <= half_width
+            image[self.rows[inside], self.cols[inside]] = line_value
+        return image
