@@ -4,12 +4,12 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from line_camera import line_camera_node, vns_follower_node
+from line_follow_contract.parameters import own_parameter_names
 from line_follow_contract.settings import load_parameter_file, parameter_defaults
 import pytest
 
 NODES = [('line_camera', line_camera_node.LineCameraNode, line_camera_node.PARAMETERS),
          ('vns_follower', vns_follower_node.VnsFollowerNode, vns_follower_node.PARAMETERS)]
-IMPLICIT = {'use_sim_time', 'start_type_description_service'}
 
 
 @pytest.mark.parametrize('name, node_class, table', NODES)
@@ -19,8 +19,7 @@ def test_yaml_equals_declared_defaults(context, name, node_class, table):
     assert from_file == parameter_defaults(table)
     node = node_class(context=context)
     try:
-        declared = {key: node.get_parameter(key).value
-                    for key in node._parameters if key not in IMPLICIT}
+        declared = {key: node.get_parameter(key).value for key in own_parameter_names(node)}
         assert declared == from_file
         for key, value in from_file.items():
             descriptor = node.describe_parameter(key)
