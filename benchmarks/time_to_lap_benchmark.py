@@ -17,6 +17,7 @@ first); and the first from which every later evaluation did so too.
 
 import argparse
 import csv
+import math
 from pathlib import Path
 import statistics
 import sys
@@ -43,7 +44,9 @@ def evaluations(run_dir: Path) -> list[tuple[int, float, int, int, float]]:
             rounds.setdefault(int(row['total_steps']), []).append(row)
     result = []
     for steps, rows in sorted(rounds.items()):
-        rmse = [float(row['rmse_px']) if row['rmse_px'] else float('inf') for row in rows]
+        # No RMSE (nan; empty in eval.csv of earlier versions): never on the line.
+        rmse = [float(row['rmse_px'] or 'nan') for row in rows]
+        rmse = [math.inf if math.isnan(value) else value for value in rmse]
         result.append((steps, float(rows[0]['wall_time_s']) / 60.0,
                        sum(int(row['laps']) >= 1 for row in rows), len(rows),
                        sum(rmse) / len(rmse)))

@@ -5,9 +5,10 @@ The logs of a training run: ``episodes.csv``, ``eval.csv`` and TensorBoard scala
 ``n_step`` (the episode's length in steps: the paper's "n_step", not the n of n-step
 returns), ``reward`` (sum), ``average_reward`` (mean of the last 100 episodes' reward, the
 paper's Figure 9), ``forward_share`` (share of actions that drive forward), ``progress_m`` and
-``laps`` (ground truth at the episode's end, empty without ground truth), ``terminated``,
+``laps`` (ground truth at the episode's end, nan without ground truth), ``terminated``,
 ``truncated`` (both 0 for an episode cut off by the caller), ``epsilon``, ``loss`` (last
-update) and ``wall_time_s`` (training time so far, carried over on resume).
+update) and ``wall_time_s`` (training time so far, carried over on resume). Values are
+written as every CSV of the workspace writes them (``line_follow_contract.csv_cells``).
 
 A resumed run keeps the rows of the episodes and evaluations its checkpoint counts and drops
 the later ones (written after that checkpoint, or cut off by a crash), so each row is logged
@@ -18,6 +19,8 @@ import csv
 import math
 from pathlib import Path
 from typing import Callable
+
+from line_follow_contract.csv_cells import csv_cell
 
 from .held_out import EVAL_CSV_COLUMNS, EvaluationRound
 
@@ -96,7 +99,7 @@ def _append_rows(path: Path, columns: tuple[str, ...], rows: list[dict]) -> None
     with path.open('a', newline='') as handle:
         writer = csv.writer(handle)
         for row in rows:
-            writer.writerow([_csv_value(row[column]) for column in columns])
+            writer.writerow([csv_cell(row[column]) for column in columns])
 
 
 def _keep_rows(path: Path, columns: tuple[str, ...], keep: Callable[[dict], bool]) -> None:
@@ -115,9 +118,3 @@ def _keep_rows(path: Path, columns: tuple[str, ...], keep: Callable[[dict], bool
         writer = csv.DictWriter(handle, columns, extrasaction='ignore')
         writer.writeheader()
         writer.writerows(rows)
-
-
-def _csv_value(value: float | int) -> str:
-    if isinstance(value, float):
-        return '' if math.isnan(value) else f'{value:.6g}'
-    return str(value)

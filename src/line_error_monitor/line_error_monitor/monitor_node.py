@@ -21,6 +21,7 @@ from line_error_monitor.pairing import EpisodeWatcher, StampPairer
 from line_error_monitor.recording import McapRecorder, RecordingError
 from line_error_monitor.statistics import SUMMARY_KEYS, TrackingStatistics
 from line_follow_contract.message_codecs import decode_line_error, decode_track_error
+from line_follow_contract.csv_cells import csv_cell
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import run_node
 from line_follow_contract.settings import parameter_table, ParameterError, setting, Settings
@@ -95,15 +96,6 @@ class MonitorSetupError(ValueError):
     """The node cannot start with the given parameters (unwritable file, bad thresholds)."""
 
 
-def format_value(value) -> str:
-    """Render a summary value for a diagnostic KeyValue or a CSV cell."""
-    if isinstance(value, int):
-        return str(int(value))
-    if isinstance(value, float):
-        return 'nan' if math.isnan(value) else f'{value:.6g}'
-    return str(value)
-
-
 def diagnostic_level(summary: Dict[str, float], warn_lost_share: float,
                      error_lost_share: float, warn_moving_share: float) -> tuple:
     """Return ``(level, message)`` for a summary: OK, WARN (many lost, parked) or ERROR."""
@@ -146,7 +138,7 @@ class _CsvLog:
     def write(self, row: Sequence) -> None:
         if self._fd is None:
             return
-        self._writer.writerow([format_value(value) for value in row])
+        self._writer.writerow([csv_cell(value) for value in row])
         if self._rows.tell() >= CSV_BUFFER_BYTES:
             self.flush()
 
@@ -303,7 +295,7 @@ class LineErrorMonitorNode(Node):
         level, message = diagnostic_level(
             summary, self.config.warn_lost_share, self.config.error_lost_share,
             self.config.warn_moving_share)
-        values = [KeyValue(key=key, value=format_value(summary[key])) for key in SUMMARY_KEYS]
+        values = [KeyValue(key=key, value=csv_cell(summary[key])) for key in SUMMARY_KEYS]
         values.append(KeyValue(key='episode', value=str(self.episode)))
         values.append(KeyValue(key='window_steps', value=str(self.config.window)))
         now = self.get_clock().now()

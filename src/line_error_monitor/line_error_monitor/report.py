@@ -33,6 +33,7 @@ from line_error_monitor.statistics import (METRIC_DEFINITIONS, PX_PER_M, SUMMARY
 from line_error_monitor.suite import (EvaluationTrack, resolve_suite, SUITE_LOST_PATIENCE,
                                       SuiteError, SUITES, summarize, SUMMARY_COLUMNS,
                                       track_outcome, TrackOutcome)
+from line_follow_contract.csv_cells import csv_cell
 from matplotlib.figure import Figure
 import numpy as np
 
@@ -130,7 +131,7 @@ def read_training_log(path: str) -> Dict[str, np.ndarray]:
     columns = {}
     for name in rows[0]:
         try:
-            # An empty cell is a value the agent could not know (no ground truth, no update yet).
+            # nan (empty in logs of earlier versions): a value the agent could not know.
             columns[name] = np.array([float(row[name]) if row[name] else math.nan
                                       for row in rows])
         except (TypeError, ValueError):
@@ -234,15 +235,18 @@ def plot_suite(outcomes: Dict[str, List[TrackOutcome]], path: Path) -> None:
                           label=f'{controller} (lapped)')
         progress_axis.bar(offset[~lapped], share[~lapped], width, color='white',
                           edgecolor=colour, hatch='//', label=f'{controller} (not lapped)')
+        # A cross marks every unfinished lap, so one that made no progress shows too.
+        progress_axis.plot(offset[~lapped], share[~lapped], 'x', color=colour)
         rmse_axis.bar(offset, [row.rmse_px for row in rows], width, color=colour,
                       label=controller)
-    progress_axis.set_ylim(0.0, 1.05)
+    progress_axis.set_ylim(0.0, 1.3)
     progress_axis.set_ylabel('progress (share of a lap)')
     progress_axis.set_title('(a) progress per track; hatched: the lap was not finished')
-    progress_axis.legend(loc='lower left', fontsize='small', ncol=2)
+    progress_axis.legend(loc='upper center', fontsize='small', ncol=2 * len(outcomes))
     rmse_axis.set_ylabel('RMSE px')
     rmse_axis.set_title('(b) RMSE of the image error per track (seen frames)')
-    rmse_axis.legend(loc='upper left', fontsize='small')
+    rmse_axis.margins(y=0.2)  # room for the legend above the bars
+    rmse_axis.legend(loc='upper center', fontsize='small', ncol=len(outcomes))
     rmse_axis.set_xticks(positions)
     rmse_axis.set_xticklabels(tracks, rotation=70, ha='right', fontsize='small')
     _save(figure, path)
@@ -266,13 +270,7 @@ def write_results_csv(results: Sequence[EvaluationResult], path: Path) -> None:
         writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
         writer.writeheader()
         for row in rows:
-            writer.writerow({key: _csv_cell(value) for key, value in row.items()})
-
-
-def _csv_cell(value) -> str:
-    if isinstance(value, float):
-        return 'nan' if math.isnan(value) else repr(value)
-    return str(value)
+            writer.writerow({key: csv_cell(value) for key, value in row.items()})
 
 
 def _cell(value, spec: str) -> str:
