@@ -129,7 +129,7 @@ class DqnDriveNode(LockstepController):
 
     def stop(self) -> None:
         """Send a zero Twist so the robot does not keep the last command; stop the children."""
-        super().stop()
+        self.publish_stop()
         if self.supervisor is not None:
             self.supervisor.stop()
 

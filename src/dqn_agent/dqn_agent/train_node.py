@@ -4,23 +4,25 @@ The ``dqn_agent`` node of ``ros2 run dqn_agent train``: online DQN training thro
 Every frame's DQN state and line error come in over DDS and are paired by stamp; each pair is
 one step of the TrainingSession, whose decision goes out on ``/cmd_vel`` and steps the
 simulator one control period. Episodes begin by setting the simulator's track, seed and start
-pose and calling its reset service; a stall resets it again. The command line around the node
+pose and calling its reset service; a stall cuts the episode off and begins the next
+(:class:`line_follow_contract.lockstep.LockstepController`). The command line around the node
 (children, run directory, signals, checkpoints on the way out) is ``dqn_agent.train_cli``.
 """
 
 from dataclasses import dataclass
 import math
-import time
 from typing import Optional
 
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped
 from line_camera.perception import LineMeasurement
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
+from line_follow_contract.lockstep import LockstepController, LockstepSettings
+from line_follow_contract.message_codecs import (decode_line_error, decode_track_error,
+                                                 stamp_to_ns)
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import ThrottledErrorLog
-from line_follow_contract.settings import parameter_table, setting, Settings
+from line_follow_contract.settings import parameter_table, setting
 from rcl_interfaces.srv import SetParameters
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -28,20 +30,15 @@ from std_srvs.srv import Trigger
 
 from .config import DqnConfig, preset
 from .train_graph import SIM_NODE
-from .training import Decision, TrainingSession
+from .training import TrainingSession
 
 NODE_NAME = 'dqn_agent'
 
 
 @dataclass(frozen=True)
-class TrainNodeSettings(Settings):
-    """The node's own settings; the DQN hyperparameters are ``DqnConfig``."""
+class TrainNodeSettings(LockstepSettings):
+    """The node's own settings, the lockstep ones first; the hyperparameters are ``DqnConfig``."""
 
-    stall_timeout: float = setting(
-        5.0, 'Seconds without a new frame before the episode is cut off and the simulator reset',
-        0.1, 3600.0)
-    reset_service: str = setting(f'{SIM_NODE}/reset',
-                                 'std_srvs/Trigger service that starts an episode')
     simulator_node: str = setting(
         SIM_NODE, 'Node whose track and seed parameters are set before each reset')
     progress_period: float = setting(0.5, 'Seconds between progress bar updates', 0.05, 60.0)
@@ -70,58 +67,40 @@ class _Frame:
         self.ground_truth = None
 
 
-class _GroundTruth:
-    """What the session reads of the simulator's ground truth."""
-
-    __slots__ = ('cross_track_m', 'progress_m', 'laps')
-
-    def __init__(self, msg: PointStamped):
-        self.cross_track_m = msg.point.x
-        self.progress_m = msg.point.y
-        self.laps = msg.point.z
-
-
 def measurement_from_msg(msg: PointStamped) -> LineMeasurement:
-    """Turn a ``/line_error`` message back into a LineMeasurement (see ARCHITECTURE.md)."""
-    seen = msg.point.z > 0.5 and math.isfinite(msg.point.x)
-    return LineMeasurement(seen=seen, error_px=msg.point.x if seen else math.nan,
-                           setpoint_x=msg.point.y if seen else math.nan,
+    """Turn a ``/line_error`` message back into a LineMeasurement (what the session reads)."""
+    line = decode_line_error(msg)
+    return LineMeasurement(seen=line.seen, error_px=line.error_px, setpoint_x=line.position_px,
                            feedback_x=math.nan, rect=None)
 
 
-class DqnTrainNode(Node):
+class DqnTrainNode(LockstepController):
     """Online DQN trainer: /line_camera/state + /line_error in, /cmd_vel out, one per frame."""
 
     def __init__(self, session: Optional[TrainingSession] = None, config_preset: str = 'default',
                  **kwargs):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, TrainNodeSettings, **kwargs)
         self.config = declare(self, DqnConfig, preset(config_preset))
-        self.settings = declare(self, TrainNodeSettings)
         self.session = session
         self._frames: dict = {}
-        self._last_stamp = -1
-        self._last_frame_time = time.monotonic()
         self._current_track = None
         # Frames count from the first reset on; earlier ones only tell the stamp to beat.
         self.started = False
         self.stop_reason: Optional[str] = None
         self.exit_code = 0
         self._bad_states = ThrottledErrorLog(self.get_logger().warning, BAD_STATE_LOG_INTERVAL_S)
-        self._cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
         self.create_subscription(PointStamped, 'line_error', self._on_error, 10)
         self.create_subscription(PointStamped, 'ground_truth/track_error',
                                  self._on_ground_truth, 10)
-        self._reset_client = self.create_client(Trigger, self.settings.reset_service)
         self._sim_parameters = self.create_client(
             SetParameters, f'{self.settings.simulator_node}/set_parameters')
-        self.create_timer(min(1.0, self.settings.stall_timeout / 4), self._check_stall)
 
     # --- frames -------------------------------------------------------------------------
-    def _frame(self, stamp) -> Optional[_Frame]:
-        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-        if stamp_ns <= self._last_stamp:
+    def _frame(self, stamp_ns: int) -> Optional[_Frame]:
+        last = self.last_stamp_ns
+        if last is not None and stamp_ns <= last:
             return None  # a republished or late copy of a frame already answered
         frame = self._frames.get(stamp_ns)
         if frame is None:
@@ -131,20 +110,21 @@ class DqnTrainNode(Node):
         return frame
 
     def _on_state(self, msg: Image) -> None:
-        frame = self._frame(msg.header.stamp)
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        frame = self._frame(stamp_ns)
         if frame is None:
             return
         try:
             frame.state = state_to_ndarray(msg, self.session.agent.online.size)
         except ImageConversionError as error:
             self._bad_states.report(error.kind, str(error))
-            self._skip_frame(msg.header.stamp)
+            self._skip_frame(stamp_ns)
             return
-        self._maybe_decide(msg.header.stamp, frame)
+        self._maybe_decide(stamp_ns, frame)
 
-    def _skip_frame(self, stamp) -> None:
+    def _skip_frame(self, stamp_ns: int) -> None:
         """Forget a frame without a usable state, and cut off the episode it would continue."""
-        self._frames.pop(stamp.sec * 1_000_000_000 + stamp.nanosec, None)
+        self._frames.pop(stamp_ns, None)
         # Between episodes the stall timer resets again: a camera sending only bad states
         # costs one reset per stall_timeout, not a loop of them.
         if self.started and self.session.in_episode and not self.session.done:
@@ -152,25 +132,25 @@ class DqnTrainNode(Node):
             self.begin_episode()
 
     def _on_error(self, msg: PointStamped) -> None:
-        frame = self._frame(msg.header.stamp)
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        frame = self._frame(stamp_ns)
         if frame is None:
             return
         frame.measurement = measurement_from_msg(msg)
-        self._maybe_decide(msg.header.stamp, frame)
+        self._maybe_decide(stamp_ns, frame)
 
     def _on_ground_truth(self, msg: PointStamped) -> None:
-        frame = self._frame(msg.header.stamp)
+        truth = decode_track_error(msg)
+        frame = self._frame(truth.stamp_ns)
         if frame is not None:
-            frame.ground_truth = _GroundTruth(msg)
+            frame.ground_truth = truth
 
-    def _maybe_decide(self, stamp, frame: _Frame) -> None:
+    def _maybe_decide(self, stamp_ns: int, frame: _Frame) -> None:
         if frame.state is None or frame.measurement is None:
             return
-        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         for older in [key for key in self._frames if key <= stamp_ns]:
             del self._frames[older]
-        self._last_stamp = stamp_ns
-        self._last_frame_time = time.monotonic()
+        self.accept_frame(stamp_ns)
         if not self.started:
             return  # a frame from before our first reset: only its stamp matters
         if self.session.done:
@@ -182,23 +162,13 @@ class DqnTrainNode(Node):
         elif decision.episode_over:
             self.begin_episode()
         else:
-            self._publish(decision)
-
-    def _publish(self, decision: Decision) -> None:
-        msg = Twist()
-        msg.linear.x = float(decision.linear_x)
-        msg.angular.z = float(decision.angular_z)
-        self._cmd_pub.publish(msg)
-
-    def publish_stop(self) -> None:
-        """Send a zero Twist: the robot must not keep moving when training stops."""
-        self._cmd_pub.publish(Twist())
+            self.publish_command(decision.linear_x, decision.angular_z)
 
     # --- episodes -----------------------------------------------------------------------
     @property
     def graph_ready(self) -> bool:
         """Tell whether a frame came through and the simulator's services are up."""
-        return (self._last_stamp >= 0 and self._reset_client.service_is_ready()
+        return (self.last_stamp_ns is not None and self.reset_client.service_is_ready()
                 and self._sim_parameters.service_is_ready())
 
     def begin_episode(self) -> None:
@@ -210,7 +180,7 @@ class DqnTrainNode(Node):
         if plan.track != self._current_track:
             parameters.append(Parameter('track', value=plan.track))
             self._current_track = plan.track
-        self._last_frame_time = time.monotonic()
+        self.rearm()
         if not self._sim_parameters.service_is_ready():
             self._request_reset()
             return
@@ -228,21 +198,17 @@ class DqnTrainNode(Node):
     def _request_reset(self) -> None:
         # The reset's first frame has a new stamp: it starts the episode when it arrives, so
         # the response itself is not awaited (it would only add latency).
-        self._reset_client.call_async(Trigger.Request())
+        self.reset_client.call_async(Trigger.Request())
 
-    def _check_stall(self) -> None:
-        if not self.started or self.stop_reason is not None:
-            return
-        silent = time.monotonic() - self._last_frame_time
-        if silent < self.settings.stall_timeout:
-            return
-        if not self._reset_client.service_is_ready():
-            self.get_logger().warn(f'waiting for {self.settings.reset_service}',
-                                   throttle_duration_sec=10.0)
-            return
+    def stall_armed(self) -> bool:
+        """Tell whether a stall matters: only from the first episode on, until the stop."""
+        return self.started and self.stop_reason is None
+
+    def on_stall(self, idle_s: float) -> None:
+        """Cut the episode off and begin the next one (settings, then the reset)."""
         if self.session.in_episode:
-            self.get_logger().warn(f'no new frame for {silent:.1f} s: cutting the episode off '
-                                   'and resetting the simulator')
+            self.get_logger().warning(f'no new frame for {idle_s:.1f} s: cutting the episode '
+                                      'off and resetting the simulator')
             self.session.abort_episode('stalled')
         self.begin_episode()
 

@@ -88,7 +88,7 @@ class VnsFollowerNode(LockstepController):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the follower until Ctrl-C (then a zero Twist); exit 1 on a bad setting."""
-    return run_node(NODE_NAME, VnsFollowerNode, args, on_stop=VnsFollowerNode.stop,
+    return run_node(NODE_NAME, VnsFollowerNode, args, on_stop=VnsFollowerNode.publish_stop,
                     summary=VnsFollowerNode.__doc__, parameters=PARAMETERS)
 
 

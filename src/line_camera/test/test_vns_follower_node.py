@@ -154,7 +154,7 @@ def test_stall_calls_the_reset_service_once_per_timeout():
 
 def test_zero_twist_on_stop(graph):
     graph.answer(0.0, 1)
-    graph.node.stop()
+    graph.node.publish_stop()
     graph.spin_until(lambda: len(graph.commands) == 2, 'stop command')
     assert twist(graph.commands[-1]) == (0.0, 0.0)
 

@@ -9,7 +9,8 @@ controller must answer each frame exactly once (docs/ARCHITECTURE.md, "Lockstep 
 * with no new frame for ``stall_timeout`` seconds of wall-clock time (the loop lost a message
   for good, or the simulator restarted) the controller calls the simulator's reset service,
   never re-sends a command, which would double-step: :meth:`LockstepController.on_stall`;
-* on stop it sends a zero Twist, so the robot does not keep the last command.
+* on stop it sends a zero Twist, so the robot does not keep the last command:
+  :meth:`LockstepController.publish_stop`.
 """
 
 from dataclasses import dataclass
@@ -127,7 +128,7 @@ class LockstepController(Node):
             return
         self.on_stall(idle)
 
-    def stop(self) -> None:
+    def publish_stop(self) -> None:
         """Send a zero Twist and wait (briefly) until the subscribers have it."""
         self._cmd_pub.publish(Twist())
         self._cmd_pub.wait_for_all_acked(timeout=Duration(seconds=STOP_ACK_TIMEOUT_S))

@@ -136,6 +136,6 @@ def test_a_zero_stall_timeout_never_resets(context):
 def test_stop_sends_a_zero_twist(loop):
     loop.controller.on_frame(5)
     loop.spin_until(lambda: len(loop.commands) == 1, 'a command')
-    loop.controller.stop()
+    loop.controller.publish_stop()
     loop.spin_until(lambda: len(loop.commands) == 2, 'the zero Twist')
     assert (loop.commands[-1].linear.x, loop.commands[-1].angular.z) == (0.0, 0.0)
