@@ -74,8 +74,8 @@ class DqnAgent:
         self.online = QNetwork(config.frame_stack, n_actions, config.state_size).to(self.device)
         self.online.set_numerics(self.numerics['acting'].numerics)
         self.replay = ReplayBuffer(config.replay_capacity, frame_shape=config.state_shape,
-                                   frame_stack=config.frame_stack, n_step=config.n_step, gamma=config.gamma,
-                                   seed=(config.seed, 1))
+                                   frame_stack=config.frame_stack, n_step=config.n_step,
+                                   gamma=config.gamma, seed=(config.seed, 1))
         self._rng = np.random.default_rng([config.seed, 0])
         self._frames = FrameStack(config.frame_stack)
         mirror = (np.asarray(mirror_map, dtype=np.int64)

@@ -44,12 +44,15 @@ ConfigError = ParameterError
 
 LOSSES = ('mse_half', 'huber')
 ACTION_SET_NAMES = ('paper', 'wide')
-REWARD_NAMES = ('paper', 'corrected', 'precision')
+REWARD_NAMES = ('paper', 'corrected', 'precision', 'progress')
 LEARNERS = ('sync', 'thread', 'process')
 CPU_AFFINITIES = ('auto', 'none')
 NUMERICS_SETTINGS = ('auto', 'measure') + ALL_NAMES
 # Parameters of older runs that no longer exist; a resumed run ignores them.
 RETIRED_PARAMETERS = ('bf16_autocast',)  # the numerics are timed, not read off a flag
+# Parameters added since a run may have been saved, at the values that reproduce such a run
+# where the default does something else.
+ADDED_PARAMETERS = {'lost_line_patience': 0}
 
 
 @dataclass(frozen=True)
@@ -62,54 +65,59 @@ class DqnConfig(Settings):
     """
 
     seed: int = setting(0, 'Seed of network init, exploration, replay sampling and episode '
-                          'plans: same seed and settings give the same run', 0, 2**31 - 1)
+                           'plans: same seed and settings give the same run', 0, 2**31 - 1)
     total_steps: int = setting(80_000, 'Environment steps to train for (measured: every '
-                                      'held-out track lapped, as close to the line as VNS, '
-                                      'from 40-45k steps on in 3 of 3 seeds; twice that)',
-                              1, 10**9)
+                                       'held-out track lapped, as close to the line as VNS, '
+                                       'from 40-45k steps on in 3 of 3 seeds; twice that)',
+                               1, 10**9)
     gamma: float = setting(0.99, 'Discount factor of future rewards', 0.0, 1.0)
     learning_rate: float = setting(1e-4, 'Adam learning rate', 1e-7, 1.0)
     adam_eps: float = setting(1.5e-4, 'Adam epsilon (the Rainbow / Dopamine value for DQN on '
-                                     'images)', 1e-10, 1.0)
+                                      'images)', 1e-10, 1.0)
     batch_size: int = setting(32, "Transitions per update (the paper's batch_size)", 1, 4096)
     replay_capacity: int = setting(100_000, 'Replay ring size in frames (84x84 uint8: '
-                                           '7 kB each, 100k = 0.7 GB)', 100, 10**7)
+                                            '7 kB each, 100k = 0.7 GB)', 100, 10**7)
     learning_starts: int = setting(2_000, 'Environment steps of experience before the first '
-                                         'update', 0, 10**8)
+                                          'update', 0, 10**8)
     train_frequency: int = setting(4, 'Environment steps per update (one batch per 4 steps)',
-                                  1, 1000)
+                                   1, 1000)
     target_update_interval: int = setting(250, 'Updates between copies of the online network '
-                                              'into the target network (250 updates = 1000 '
-                                              'steps)', 1, 10**7)
+                                               'into the target network (250 updates = 1000 '
+                                               'steps)', 1, 10**7)
     epsilon_start: float = setting(1.0, 'Exploration probability at step 0', 0.0, 1.0)
     epsilon_end: float = setting(0.05, 'Exploration probability after the decay', 0.0, 1.0)
     epsilon_decay_steps: int = setting(20_000, 'Steps of linear decay from epsilon_start to '
-                                              'epsilon_end', 1, 10**9)
+                                               'epsilon_end', 1, 10**9)
     double_dqn: bool = setting(True, 'Double DQN targets: the online network picks the next '
-                                    'action, the target network values it')
+                                     'action, the target network values it')
     loss: str = setting('huber', "TD loss: mse_half = the paper's eq. (6) 1/2 (target - Q)^2, "
-                                'huber = smooth L1', choices=LOSSES)
+                                 'huber = smooth L1', choices=LOSSES)
     max_grad_norm: float = setting(10.0, 'Clip the gradient to this global L2 norm (0 = off)',
-                                  0.0, 1e6)
+                                   0.0, 1e6)
     n_step: int = setting(3, 'Steps of reward summed before bootstrapping (1 = the paper)',
-                         1, 100)
+                          1, 100)
     frame_stack: int = setting(1, 'Consecutive state frames given to the network (1 = the '
-                                 'paper)', 1, 16)
+                                  'paper)', 1, 16)
     state_size: int = setting(STATE_SIZE, 'Side of the square state image in px: the '
                                           "network's input, line_camera's state_size in the "
                                           'graph train starts', 8, 1024)
     action_set: str = setting('paper', 'Actions: paper = L0.5 F0.2 R0.5, wide adds '
-                                      'forward-and-turn actions', choices=ACTION_SET_NAMES)
+                                       'forward-and-turn actions', choices=ACTION_SET_NAMES)
     reward: str = setting('precision', 'Reward: paper = Table 2 as written, corrected = '
-                                      'turns earn +0.5 only toward the line, precision = '
-                                      'also rewards small errors below 80 px',
-                         choices=REWARD_NAMES)
+                                       'turns earn +0.5 only toward the line, precision = '
+                                       'also rewards small errors below 80 px',
+                          choices=REWARD_NAMES)
     max_episode_steps: int = setting(1_500, 'Steps after which an episode is truncated (not '
-                                           'terminated)', 1, 10**8)
+                                            'terminated)', 1, 10**8)
+    lost_line_patience: int = setting(30, 'Frames in a row off the line (lost, or |error| > '
+                                      '220 px) before the episode terminates; each costs '
+                                      "the reward's -2, so the policy can learn to find "
+                                      'the line again (0 = the paper: terminate at once)',
+                                      0, 10**6)
     random_start: bool = setting(True, 'Start each episode at a seeded random pose on the line '
-                                      'instead of the track start')
+                                       'instead of the track start')
     mirror_augmentation: bool = setting(True, 'Also learn from horizontally flipped frames with '
-                                             'left and right swapped (half of every batch)')
+                                              'left and right swapped (half of every batch)')
     train_tracks: list[str] = setting(
         ['default', 'reversed:default', 'seed:1', 'reversed:seed:1', 'seed:2',
          'reversed:seed:2', 'seed:3', 'reversed:seed:3'],
@@ -117,34 +125,34 @@ class DqnConfig(Settings):
         "'seed:N', a YAML path, each optionally prefixed 'reversed:')")
     checkpoint_interval: int = setting(10_000, 'Steps between checkpoints (last.pt)', 1, 10**9)
     eval_interval: int = setting(10_000, 'Steps between held-out evaluations: the greedy policy '
-                                        'drives one lap of each eval_tracks track in a child '
-                                        'process while training goes on (eval.csv; best.pt '
-                                        'is the best evaluation); 0 = none', 0, 10**9)
+                                         'drives one lap of each eval_tracks track in a child '
+                                         'process while training goes on (eval.csv; best.pt '
+                                         'is the best evaluation); 0 = none', 0, 10**9)
     eval_tracks: list[str] = setting(
         ['seed:901', 'reversed:seed:902', 'seed:903'],
         'Tracks of the held-out evaluation, never trained on (and not the seed:1001..1003 of '
         'the report, so what selects best.pt is not what reports it)')
     eval_max_steps: int = setting(3_000, 'Step budget of one held-out lap (a lap of a '
-                                        'procedural track takes 450-700 steps)', 10, 10**6)
+                                         'procedural track takes 450-700 steps)', 10, 10**6)
     save_replay: bool = setting(False, 'Store the replay memory in checkpoints (large: '
-                                      'replay_capacity x 7 kB)')
+                                       'replay_capacity x 7 kB)')
     torch_threads: int = setting(1, 'torch intra-op threads (1: leaves the other core to '
-                                   'rendering and the other nodes)', 1, 256)
+                                    'rendering and the other nodes)', 1, 256)
     learner: str = setting('process', 'sync = updates inline (deterministic), thread = '
-                                     'updates in a background thread overlapped with acting, '
-                                     'process = in a learner process (shared-memory replay '
-                                     'and weights; no GIL shared with acting)',
-                          choices=LEARNERS)
+                                      'updates in a background thread overlapped with acting, '
+                                      'process = in a learner process (shared-memory replay '
+                                      'and weights; no GIL shared with acting)',
+                           choices=LEARNERS)
     cpu_affinity: str = setting('auto', 'With learner=process: auto = the learner process runs '
-                                       'on the last torch_threads CPUs and the acting process '
-                                       '(with the nodes it starts) on the others, where there '
-                                       'are more CPUs than torch_threads; none = the OS '
-                                       'places them', choices=CPU_AFFINITIES)
+                                        'on the last torch_threads CPUs and the acting process '
+                                        '(with the nodes it starts) on the others, where there '
+                                        'are more CPUs than torch_threads; none = the OS '
+                                        'places them', choices=CPU_AFFINITIES)
     numerics: str = setting('auto', 'How the Q-network computes (dtype/layout/first layer, '
-                                   'see dqn_agent.numerics): auto = the fastest of the '
-                                   'candidates timed on this machine (cached per CPU and '
-                                   'torch version), measure = time them again now, or one '
-                                   'candidate forced', choices=NUMERICS_SETTINGS)
+                                    'see dqn_agent.numerics): auto = the fastest of the '
+                                    'candidates timed on this machine (cached per CPU and '
+                                    'torch version), measure = time them again now, or one '
+                                    'candidate forced', choices=NUMERICS_SETTINGS)
 
     @property
     def state_shape(self) -> tuple[int, int]:
@@ -168,6 +176,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     'default': {},
     'paper': {
         'reward': 'paper',
+        'lost_line_patience': 0,
         'double_dqn': False,
         'loss': 'mse_half',
         'max_grad_norm': 0.0,
@@ -188,8 +197,8 @@ def saved_config(values: dict[str, Any]) -> DqnConfig:
     A checkpoint of an earlier version lacks the parameters added since (``state_size``,
     say); their defaults are what that version did.
     """
-    return DqnConfig.from_values(
-        {name: value for name, value in values.items() if name not in RETIRED_PARAMETERS})
+    return DqnConfig.from_values({**ADDED_PARAMETERS, **{
+        name: value for name, value in values.items() if name not in RETIRED_PARAMETERS}})
 
 
 def preset(name: str, **overrides: Any) -> DqnConfig:

@@ -24,8 +24,10 @@ class LineFollowingEnv(gymnasium.Env):
     """
     Follow a black line with the camera: observations are stacked square uint8 frames.
 
-    Observation ``Box(0, 255, (frame_stack, state_size, state_size), uint8)``, action ``Discrete(n)`` over the
-    config's action set. ``terminated``: the line is lost or |error| > 220 px; ``truncated``:
+    Observation ``Box(0, 255, (frame_stack, state_size, state_size), uint8)``, action
+    ``Discrete(n)`` over the config's action set. ``terminated``: the line is lost or |error|
+    > 220 px for more than ``lost_line_patience`` frames in a row (``EpisodeRules``);
+    ``truncated``:
     ``max_episode_steps`` reached. ``info`` holds ``seen``, ``error_px`` (only while the line
     is seen: no NaN, so infos compare equal), ``progress_m``, ``laps``, ``cross_track_m`` and,
     at an episode's end, ``reason``. ``reset(seed=...)``
@@ -45,7 +47,7 @@ class LineFollowingEnv(gymnasium.Env):
         self.render_mode = render_mode
         self.actions = tuple(action_set(self.config.action_set))
         self.rules = EpisodeRules(self.config.reward, self.actions,
-                                  self.config.max_episode_steps)
+                                  self.config.max_episode_steps, self.config.lost_line_patience)
         self.task = LineFollowingTask(resolve_track(track) if isinstance(track, str) else track,
                                       sim_config, self.config.perception(perception_config))
         self.observation_space = spaces.Box(
@@ -62,6 +64,7 @@ class LineFollowingEnv(gymnasium.Env):
         task_seed = int(self.np_random.integers(2**31 - 1))
         self._last = self.task.reset(seed=task_seed, random_start=self.config.random_start)
         self._episode_steps = 0
+        self.rules.start_episode(self._last.ground_truth.progress_m)
         return self._frames.reset(self._last.state), self._info()
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -73,7 +76,8 @@ class LineFollowingEnv(gymnasium.Env):
         self._episode_steps += 1
         measurement = self._last.measurement
         outcome = self.rules.judge(int(action), float(measurement.error_px),
-                                   bool(measurement.seen), self._episode_steps)
+                                   bool(measurement.seen), self._episode_steps,
+                                   self._last.ground_truth.progress_m)
         info = self._info()
         if outcome.terminated or outcome.truncated:
             info['reason'] = outcome.reason

@@ -1,10 +1,9 @@
 """DqnConfig: YAML file equals the defaults, ROS parameter mapping, presets, validation."""
 
-from dataclasses import FrozenInstanceError, replace
 from pathlib import Path
 
 from dqn_agent.config import ConfigError, DqnConfig, preset, PRESETS, saved_config
-from line_follow_contract.settings import parameter_names, parameter_table
+from line_follow_contract.settings import parameter_names, parameter_table, Settings
 import pytest
 import yaml
 
@@ -28,13 +27,9 @@ def test_ros_parameters_round_trip_with_the_same_names():
     assert coerced.train_tracks == ['seed:4']
 
 
-def test_a_config_is_frozen_and_a_changed_copy_is_validated_again():
-    config = DqnConfig()
-    with pytest.raises(FrozenInstanceError):
-        config.gamma = 0.5
-    assert replace(config, gamma=0.5).gamma == 0.5
-    with pytest.raises(ConfigError, match='gamma'):
-        replace(config, gamma=2.0)
+def test_a_config_is_frozen_typed_settings():
+    # How Settings validate and stay frozen is line_follow_contract's test_settings.
+    assert issubclass(DqnConfig, Settings) and DqnConfig.__dataclass_params__.frozen
 
 
 def test_every_parameter_is_described_with_a_range_or_choices():

@@ -20,8 +20,8 @@ from geometry_msgs.msg import PointStamped, Twist
 from line_error_monitor.pairing import EpisodeWatcher, StampPairer
 from line_error_monitor.recording import McapRecorder, RecordingError
 from line_error_monitor.statistics import SUMMARY_KEYS, TrackingStatistics
-from line_follow_contract.message_codecs import decode_line_error, decode_track_error
 from line_follow_contract.csv_cells import csv_cell
+from line_follow_contract.message_codecs import decode_line_error, decode_track_error
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import run_node
 from line_follow_contract.settings import parameter_table, ParameterError, setting, Settings
@@ -50,6 +50,7 @@ SUMMARY_COLUMNS = ('stamp_s', 'episode', 'level') + SUMMARY_KEYS
 STEP_QOS = QoSProfile(depth=100)
 # CSV rows buffered before they are written even without a flush.
 CSV_BUFFER_BYTES = 1 << 16
+
 
 @dataclass(frozen=True)
 class MonitorSettings(Settings):
