@@ -10,6 +10,7 @@ ends the node cleanly.
 import time
 
 from geometry_msgs.msg import PointStamped, Twist, Vector3
+from line_follow_contract.message_codecs import stamp_to_ns
 from line_follow_contract.testing import NodeProcess, spin_until
 from nav_msgs.msg import Odometry
 import pytest
@@ -26,7 +27,7 @@ STEP_QOS = QoSProfile(depth=10)
 
 
 def stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_to_ns(msg.header.stamp)
 
 
 class Controller:

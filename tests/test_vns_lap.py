@@ -11,6 +11,7 @@ import shutil
 import subprocess
 
 from geometry_msgs.msg import PointStamped
+from line_follow_contract.message_codecs import stamp_to_ns
 from line_follow_contract.testing import NodeProcess, spin_until
 from rclpy.qos import QoSProfile
 
@@ -23,7 +24,7 @@ STEP_QOS = QoSProfile(depth=100)
 
 def stamp_ns(msg) -> int:
     """Return a message's stamp in nanoseconds."""
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return stamp_to_ns(msg.header.stamp)
 
 
 def test_vns_follower_laps_the_default_track(ros_node, tmp_path):
