@@ -5,7 +5,7 @@ import sys
 import cv2
 from line_follow_contract.image_conversion import (image_to_mono, image_to_ndarray,
                                                    image_to_rgb, ImageConversionError,
-                                                   ndarray_to_image)
+                                                   ndarray_to_image, state_to_ndarray)
 import numpy as np
 import pytest
 from sensor_msgs.msg import Image
@@ -164,3 +164,15 @@ def test_ndarray_to_image_rejects_arrays_that_do_not_fit_the_encoding(array, enc
 def test_ndarray_to_image_rejects_an_empty_array():
     assert _error_of(lambda: ndarray_to_image(np.zeros((0, 4, 3), np.uint8), 'rgb8')
                      ).kind == 'zero_size'
+
+
+def test_a_dqn_state_must_be_mono8_of_the_networks_size():
+    state = np.arange(64 * 64, dtype=np.uint32).astype(np.uint8).reshape(64, 64)
+    assert np.array_equal(state_to_ndarray(ndarray_to_image(state, 'mono8'), 64), state)
+    with pytest.raises(ImageConversionError, match='expected 84x84') as wrong_size:
+        state_to_ndarray(ndarray_to_image(state, 'mono8'), 84)
+    assert wrong_size.value.kind == 'wrong_size'
+    rgb = np.zeros((64, 64, 3), np.uint8)
+    with pytest.raises(ImageConversionError, match="not 'rgb8'") as wrong_encoding:
+        state_to_ndarray(ndarray_to_image(rgb, 'rgb8'), 64)
+    assert wrong_encoding.value.kind == 'wrong_encoding'
