@@ -23,6 +23,12 @@ def test_the_graph_has_the_monitor_unless_told_not_to(tmp_path: Path):
     assert monitor.parameters['record_path'] == str(tmp_path / 'recording.mcap')
 
 
+def test_the_camera_makes_states_of_the_configs_size(tmp_path: Path):
+    (camera,) = [child for child in graph_children(DqnConfig(state_size=64), tmp_path)
+                 if child.name == 'line_camera']
+    assert camera.parameters['state_size'] == 64
+
+
 def test_recording_without_the_monitor_is_refused(capsys):
     assert _parse_arguments(['--no-monitor']).no_monitor
     with pytest.raises(SystemExit) as raised:
