@@ -41,13 +41,14 @@ def linear_epsilon(config: DqnConfig, step: int) -> float:
 
 class DqnAgent:
     """
-    Epsilon-greedy DQN over 84x84 uint8 frames, with its replay memory and update schedule.
+    Epsilon-greedy DQN over square uint8 frames, with its replay memory and update schedule.
 
     Call ``begin_episode(first_frame)`` for the first action of an episode, then
     ``step(frame, reward, terminated, truncated)`` after every action: it stores the
     transition, runs the update schedule and returns the next action, or None when the
     episode has ended (the caller then resets the environment and calls ``begin_episode``).
-    Frames are single ``(84, 84)`` uint8 images; the agent stacks ``frame_stack`` of them.
+    Frames are single ``config.state_shape`` uint8 images; the agent stacks ``frame_stack``
+    of them.
     Exploration follows the standard convention: a random action with probability epsilon.
     """
 
@@ -107,7 +108,7 @@ class DqnAgent:
         return self._schedule.lost
 
     def act(self, state: np.ndarray, greedy: bool = False) -> int:
-        """Return an action for a uint8 stack ``(frame_stack, 84, 84)``, epsilon-greedy or not."""
+        """Return an action for a uint8 stack of ``frame_stack`` frames, epsilon-greedy or not."""
         if not greedy and self._rng.random() < self.epsilon:
             return int(self._rng.integers(self.n_actions))
         return int(self.q_values(state).argmax())

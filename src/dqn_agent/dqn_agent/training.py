@@ -4,9 +4,9 @@ TrainingSession: the training logic shared by the ROS ``train`` node and in-proc
 The caller owns the environment. Per episode it asks ``next_episode()`` which track, seed and
 start to reset to, resets, then feeds every frame to ``on_frame(state, measurement,
 ground_truth)`` and executes the returned ``Decision`` until ``decision.episode_over``. The
-session computes the reward from the previous action and the current error, decides
-termination (line lost or |error| > 220 px) versus truncation (``max_episode_steps``), runs
-the agent, logs each episode (``dqn_agent.run_log``), and checkpoints every
+session computes the reward from the previous action, the current error and the step's
+ground-truth progress, decides termination (off the line for more than ``lost_line_patience``
+frames) versus truncation (``max_episode_steps``) with ``reward.EpisodeRules``, runs the agent, logs each episode (``dqn_agent.run_log``), and checkpoints every
 ``checkpoint_interval`` steps (``save()`` at any time, e.g. on Ctrl-C).
 
 Every ``eval_interval`` steps a held-out evaluation (``dqn_agent.held_out``) drives a snapshot
@@ -114,7 +114,8 @@ class TrainingSession:
         self.config = config
         self.run_dir = open_run_dir(run_dir, resume)
         self.actions: tuple[Action, ...] = tuple(action_set(config.action_set))
-        self.rules = EpisodeRules(config.reward, self.actions, config.max_episode_steps)
+        self.rules = EpisodeRules(config.reward, self.actions, config.max_episode_steps,
+                                  config.lost_line_patience)
         self._clock = clock
         self.agent = DqnAgent(config, len(self.actions), device=device)
         (self.run_dir / NUMERICS_FILE).write_text(json.dumps(
@@ -181,20 +182,22 @@ class TrainingSession:
         """
         Take the next frame and return what to do.
 
-        ``state`` is the uint8 84x84 DQN input, ``measurement`` a LineMeasurement (``seen``,
-        ``error_px``), ``ground_truth`` a GroundTruth (``progress_m``, ``laps``) or None. The
-        first frame after a reset begins an episode; a decision with ``episode_over`` asks the
+        ``state`` is the uint8 DQN input (``config.state_shape``), ``measurement`` a
+        LineMeasurement (``seen``, ``error_px``), ``ground_truth`` a GroundTruth
+        (``progress_m``, ``laps``) or None. The first frame after a reset begins an episode; a decision with ``episode_over`` asks the
         caller to reset.
         """
+        progress_m = None if ground_truth is None else ground_truth.progress_m
         if self._episode is None:
             self._episode = _Episode()
             self._note_ground_truth(ground_truth)
+            self.rules.start_episode(progress_m)
             return self._command(self.agent.begin_episode(state))
         episode = self._episode
         episode.steps += 1
         episode.forward_actions += self.actions[self._last_action].linear_x > 0.0
         outcome = self.rules.judge(self._last_action, float(measurement.error_px),
-                                   bool(measurement.seen), episode.steps)
+                                   bool(measurement.seen), episode.steps, progress_m)
         episode.reward += outcome.reward
         self._note_ground_truth(ground_truth)
         action = self.agent.step(state, outcome.reward, outcome.terminated, outcome.truncated)
