@@ -184,8 +184,8 @@ class TrainingSession:
 
         ``state`` is the uint8 DQN input (``config.state_shape``), ``measurement`` a
         LineMeasurement (``seen``, ``error_px``), ``ground_truth`` a GroundTruth
-        (``progress_m``, ``laps``) or None. The first frame after a reset begins an episode; a decision with ``episode_over`` asks the
-        caller to reset.
+        (``progress_m``, ``laps``) or None. The first frame after a reset begins an episode; a
+        decision with ``episode_over`` asks the caller to reset.
         """
         progress_m = None if ground_truth is None else ground_truth.progress_m
         if self._episode is None:
