@@ -16,9 +16,9 @@ corners instead of overshooting them.
 
 Defaults chosen by measurement (one lap of each built-in track in the in-process
 ``line_error_monitor.task.LineFollowingTask``, RMSE of the paper's rectangle error): dead band
-20 px laps every track at 29-43 px, 80 px at 78-84 px (the lead's prototype: 34-38 and 74-84 px on unseen
-tracks); continuous ``gain`` 0.02 rad/s per px with ``slowdown_px`` 120 laps at 22-43 px,
-against 51-74 px for gain 0.004 with 240 px.
+20 px laps every track at 29-43 px, 80 px at 78-84 px (the lead's prototype: 34-38 and 74-84 px
+on unseen tracks); continuous ``gain`` 0.02 rad/s per px with ``slowdown_px`` 120 laps at
+22-43 px, against 51-74 px for gain 0.004 with 240 px.
 
 Lost line (``search_lost_line``, on by default): a classical search, turning in place toward the
 side where the line was last seen (the sign of the last error outside the dead band; before any

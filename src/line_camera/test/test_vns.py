@@ -116,7 +116,7 @@ def test_bad_settings_are_rejected(settings):
 
 
 class ObservationLike:
-    """The part of ``line_error_monitor.task.Observation`` the protocol uses (not imported here)."""
+    """The part of ``line_error_monitor.task.Observation`` the protocol uses (no import)."""
 
     def __init__(self, measurement):
         self.measurement = measurement
