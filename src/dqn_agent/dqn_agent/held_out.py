@@ -5,8 +5,8 @@ Every ``eval_interval`` steps the training session writes a snapshot of the acti
 (a checkpoint) and a child process drives its greedy policy one lap from the start pose of
 each ``eval_tracks`` track, in one process without ROS (``line_error_monitor.evaluation``
 over ``line_error_monitor.task.LineFollowingTask``, the in-process twin of the graph), while
-training goes on. The child runs at a lower priority (``EVAL_NICENESS``) so that it takes the CPU time
-the graph leaves. The session polls it between episodes; one evaluation runs at a time.
+training goes on. The child runs at a lower priority (``EVAL_NICENESS``) so that it takes the
+CPU time the graph leaves. The session polls it between episodes; one evaluation runs at a time.
 
 An evaluation ranks by laps first (held-out tracks lapped), then by the RMSE of the line
 error over those tracks: ``EvaluationRound.score``. The default tracks are procedural seeds
