@@ -3,8 +3,10 @@
 import math
 import time
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.vns_follower_node import VnsFollowerNode
+from line_follow_contract.message_codecs import encode_line_error
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -72,13 +74,9 @@ class Graph:
 
 
 def error_message(error_px: float, sec: int, seen: bool = True) -> PointStamped:
-    """Return a /line_error-layout message."""
-    msg = PointStamped(header=Header(frame_id='camera_optical'))
-    msg.header.stamp.sec = sec
-    msg.point.x = error_px if seen else math.nan
-    msg.point.y = 240.0 + error_px if seen else math.nan
-    msg.point.z = 1.0 if seen else 0.0
-    return msg
+    """Return a /line_error-layout message stamped ``sec`` s."""
+    return encode_line_error(Header(stamp=Time(sec=sec), frame_id='camera_optical'), error_px,
+                             240.0 + error_px, seen)
 
 
 @pytest.fixture
@@ -164,7 +162,7 @@ def test_bad_choices_are_rejected_by_name(name, value):
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
-        with pytest.raises(ValueError, match=f'parameter {name} = {value!r}'):
+        with pytest.raises(ValueError, match=f'{name}={value!r} is not one of'):
             VnsFollowerNode(context=context, parameter_overrides=[Parameter(name, value=value)])
     finally:
         rclpy.shutdown(context=context)
