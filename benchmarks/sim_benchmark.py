@@ -4,7 +4,8 @@ Simulator benchmark: physics step, renders, task step, physics-rate sweep, locks
 
 Prints the cost of one control step of physics (0.1 s simulated), of one 480 x 360 render on
 each path ('fast' homography, 'tiny' PyBullet TinyRenderer), of a LineFollowingTask step
-(physics + render + perception) and of a reset; a sweep of the physics rate (worst error of
+(physics + render + perception) and of a reset; what each domain randomization part adds to a
+reset and to a step; a sweep of the physics rate (worst error of
 the motion against the commanded Twist over 2 s at 8 headings, and the step cost), which is how
 the default rate was chosen; and the lockstep rate through ROS: the ``fwmr_sim`` node in its own
 process, this process answering each new frame with a Twist.
@@ -18,7 +19,7 @@ import math
 import statistics
 import time
 
-from fwmr_sim.simulation import FwmrSimulation, SimConfig
+from fwmr_sim.simulation import domain_randomization, FwmrSimulation, SimConfig
 from fwmr_sim.track_specs import resolve_track
 from geometry_msgs.msg import Twist, Vector3
 from line_error_monitor.task import LineFollowingTask
@@ -64,13 +65,30 @@ def bench_core(track, steps: int) -> None:
     with FwmrSimulation(track, SimConfig(renderer='tiny')) as sim:
         sim.step(0.2, 0.0)
         report('render tiny', timed(sim.render, max(10, steps // 20)))
-    with FwmrSimulation(track, SimConfig(randomize_floor=True)) as sim:
-        report('reset with randomize_floor', timed(lambda: sim.reset(random_start=True), 5))
     with LineFollowingTask(track) as task:
         task.reset()
         commands = iter(command_stream(steps, seed=1))
         report('LineFollowingTask.step (physics+render+perception)',
                timed(lambda: task.step(*next(commands)), steps))
+
+
+def bench_randomization(track, steps: int) -> None:
+    parts = domain_randomization('fast')
+    print(f'domain randomization (track {track.name!r}): reset, and a control step = physics + '
+          'render, each part alone and all together')
+    for label, settings in [('none', {}), *((name, {name: True}) for name in parts),
+                            ('all (training default)', parts)]:
+        with FwmrSimulation(track, SimConfig(**settings)) as sim:
+            resets = timed(lambda: sim.reset(random_start=True), 20)
+            commands = iter(command_stream(steps))
+
+            def control_step():
+                sim.step(*next(commands))
+                sim.render()
+
+            step = timed(control_step, steps)
+        report(f'{label}: reset', resets)
+        report(f'{label}: step + render', step)
 
 
 def motion_errors(sim) -> np.ndarray:
@@ -166,6 +184,7 @@ def main() -> None:
     args = parser.parse_args()
     track = resolve_track(args.track)
     bench_core(track, args.steps)
+    bench_randomization(track, args.steps)
     if not args.skip_sweep:
         bench_rate_sweep(track)
     if not args.skip_ros:

@@ -26,6 +26,7 @@ dqn_agent:
     reward: precision
     max_episode_steps: 1500
     random_start: true
+    domain_randomization: true
     mirror_augmentation: true
     train_tracks:
     - default

@@ -52,7 +52,7 @@ NUMERICS_SETTINGS = ('auto', 'measure') + ALL_NAMES
 RETIRED_PARAMETERS = ('bf16_autocast',)  # the numerics are timed, not read off a flag
 # Parameters added since a run may have been saved, at the values that reproduce such a run
 # where the default does something else.
-ADDED_PARAMETERS = {'lost_line_patience': 0}
+ADDED_PARAMETERS = {'lost_line_patience': 0, 'domain_randomization': False}
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,10 @@ class DqnConfig(Settings):
                                       0, 10**6)
     random_start: bool = setting(True, 'Start each episode at a seeded random pose on the line '
                                        'instead of the track start')
+    domain_randomization: bool = setting(
+        True, 'Train in a randomized world: a new line width, floor look, lighting, camera '
+        "pose and wheel slip every episode (the simulator's randomize_* settings); held-out "
+        'evaluation and the report never randomize')
     mirror_augmentation: bool = setting(True, 'Also learn from horizontally flipped frames with '
                                               'left and right swapped (half of every batch)')
     train_tracks: list[str] = setting(
@@ -184,6 +188,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         'frame_stack': 1,
         'action_set': 'paper',
         'random_start': False,
+        'domain_randomization': False,
         'mirror_augmentation': False,
         'train_tracks': ['default'],
     },

@@ -10,14 +10,14 @@ plans), used by the learning benchmark and for throughput comparisons::
 """
 
 import argparse
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from pathlib import Path
 import sys
 import time
 from typing import Any, Callable
 
-from fwmr_sim.simulation import SimConfig
+from fwmr_sim.simulation import domain_randomization, SimConfig
 from fwmr_sim.track import TrackError
 from fwmr_sim.track_specs import resolve_track
 from line_error_monitor.task import LineFollowingTask
@@ -66,10 +66,14 @@ def train_in_process(config: DqnConfig, run_dir: str | Path, resume: bool = Fals
     """
     Train until ``config.total_steps`` (or ``time_limit_s``), then save ``last.pt``.
 
-    One LineFollowingTask is built per training track and kept. Ctrl-C stops the run
-    cleanly: the episode in progress is cut off and a checkpoint saved.
+    One LineFollowingTask is built per training track and kept, in a randomized world when
+    ``config.domain_randomization``. Ctrl-C stops the run cleanly: the episode in progress
+    is cut off and a checkpoint saved.
     """
     session = TrainingSession(config, run_dir, resume=resume)
+    sim_config = sim_config or SimConfig()
+    if session.config.domain_randomization:
+        sim_config = replace(sim_config, **domain_randomization(sim_config.renderer))
     tasks: dict[str, LineFollowingTask] = {}
     started = time.monotonic()
     next_report = started + report_every_s

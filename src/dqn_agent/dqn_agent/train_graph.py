@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from fwmr_sim.simulation import domain_randomization
 from fwmr_sim.track_specs import track_spec_file
 
 from .config import DqnConfig
@@ -17,12 +18,15 @@ def graph_children(config: DqnConfig, run_dir: Path, record: bool = False,
     monitor = {'csv_path': str(run_dir / 'monitor.csv'), 'use_sim_time': True}
     if record:
         monitor['record_path'] = str(run_dir / 'recording.mcap')
+    # The child simulator keeps its default renderer, 'fast'.
+    randomization = domain_randomization('fast') if config.domain_randomization else {}
     children = [
         ChildSpec(SIM_NODE, 'fwmr_sim', 'fwmr_sim',
                   {'mode': 'lockstep', 'track': first_track, 'seed': config.seed,
                    'reset_pose': 'random' if config.random_start else 'start',
                    # The user's own track files, wherever they are, are set at run time.
-                   'allow_any_track_path': any(map(track_spec_file, config.train_tracks))}),
+                   'allow_any_track_path': any(map(track_spec_file, config.train_tracks)),
+                   **randomization}),
         ChildSpec('line_camera', 'line_camera', 'line_camera',
                   {'use_sim_time': True, 'state_size': config.state_size}),
     ]

@@ -54,6 +54,7 @@ def test_presets():
         'paper', 'mse_half', False, 1)
     assert (paper.random_start, paper.mirror_augmentation, paper.train_tracks) == (
         False, False, ['default'])
+    assert DqnConfig().domain_randomization and not paper.domain_randomization
     assert preset('default') == DqnConfig()
     assert preset('default', n_step=5).n_step == 5
     assert set(PRESETS) == {'paper', 'default'}

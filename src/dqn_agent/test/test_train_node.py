@@ -5,11 +5,12 @@ from pathlib import Path
 import signal
 from types import SimpleNamespace
 
-from dqn_agent.config import DqnConfig
+from dqn_agent.config import DqnConfig, preset
 from dqn_agent.progress_bar import ProgressBar
 from dqn_agent.train_cli import _failure, _parse_arguments, _signal_stop, ERROR_LOG, main
 from dqn_agent.train_graph import graph_children
 from dqn_agent.train_node import PARAMETERS
+from fwmr_sim.simulation import domain_randomization, SimConfig
 import pytest
 
 
@@ -27,6 +28,19 @@ def test_the_camera_makes_states_of_the_configs_size(tmp_path: Path):
     (camera,) = [child for child in graph_children(DqnConfig(state_size=64), tmp_path)
                  if child.name == 'line_camera']
     assert camera.parameters['state_size'] == 64
+
+
+def test_the_simulator_trains_in_a_randomized_world_but_not_for_the_paper(tmp_path: Path):
+    def simulator(config):
+        (child,) = [child for child in graph_children(config, tmp_path)
+                    if child.name == 'fwmr_sim']
+        return child.parameters
+
+    randomized = {name: value for name, value in simulator(DqnConfig()).items()
+                  if name.startswith('randomize_')}
+    assert randomized == domain_randomization('fast') and len(randomized) == 5
+    assert SimConfig(**randomized).randomizes_floor
+    assert not any(name.startswith('randomize_') for name in simulator(preset('paper')))
 
 
 def test_recording_without_the_monitor_is_refused(capsys):

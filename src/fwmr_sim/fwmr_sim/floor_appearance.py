@@ -27,6 +27,8 @@ GAIN_RANGE = (0.7, 1.3)
 # Brightness changes by up to this fraction from one image corner to the opposite one.
 MAX_GRADIENT = 0.4
 _GRAIN_TILE = 256
+# The gain map's fixed point: 128 is a gain of 1 (the largest gain, 1.56, fits a uint8).
+_GAIN_ONE = 128.0
 
 
 def shade_floor(image: np.ndarray, levels: tuple[float, float],
@@ -73,25 +75,29 @@ def texture_offsets(shape: tuple[int, int], resolution: float,
 
 
 def to_grey_levels(image: np.ndarray) -> np.ndarray:
-    """Round and clip a float raster to uint8 grey levels."""
-    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    """Round and clip a float32 raster to uint8 grey levels (in place: ``image`` changes)."""
+    # OpenCV rounds and saturates in one pass, ten times faster than numpy's rint and clip.
+    np.maximum(image, np.float32(0.0), out=image)
+    return cv2.convertScaleAbs(image)
 
 
 def lighting_gain(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
     """
-    Return an (H, W, 1) float32 gain map: a lighting gain and a smooth linear gradient.
+    Return an (H, W, 3) uint8 gain map in 1/128ths: a lighting gain and a smooth gradient.
 
     The gain is drawn from :data:`GAIN_RANGE`; the gradient runs in a random direction and
-    changes brightness by up to :data:`MAX_GRADIENT` across the image.
+    changes brightness by up to :data:`MAX_GRADIENT` across the image. Fixed point, because
+    a uint8 multiply costs a tenth of a float one on every frame.
     """
     angle = rng.uniform(0.0, 2.0 * math.pi)
     slope = rng.uniform(0.0, MAX_GRADIENT) / math.hypot(width, height)
     cols = (np.arange(width, dtype=np.float32) - (width - 1) / 2.0) * math.cos(angle)
     rows = (np.arange(height, dtype=np.float32) - (height - 1) / 2.0) * math.sin(angle)
     ramp = 1.0 + slope * (rows[:, None] + cols[None, :])
-    return (rng.uniform(*GAIN_RANGE) * ramp).astype(np.float32)[..., None]
+    gain = np.rint(_GAIN_ONE * rng.uniform(*GAIN_RANGE) * ramp).astype(np.uint8)
+    return np.repeat(gain[..., None], 3, axis=2)
 
 
 def apply_lighting(frame: np.ndarray, gain: np.ndarray) -> np.ndarray:
     """Return an (H, W, 3) uint8 frame multiplied by a :func:`lighting_gain` map."""
-    return cv2.convertScaleAbs(frame.astype(np.float32) * gain)
+    return cv2.multiply(frame, gain, scale=1.0 / _GAIN_ONE)

@@ -133,6 +133,19 @@ class SimConfig(Settings):
             mount_height=self.camera_height - robot.WHEEL_RADIUS, tilt=self.camera_tilt)
 
 
+def domain_randomization(renderer: str) -> dict[str, bool]:
+    """
+    Return the settings that switch on every randomization part ``renderer`` supports.
+
+    What training uses (``SimConfig(**domain_randomization('fast'))``, or the ``fwmr_sim``
+    node's parameters); evaluation and the report keep the plain world.
+    """
+    parts = ['randomize_lighting', 'randomize_camera', 'randomize_motion']
+    if renderer == 'fast':
+        parts += ['randomize_line_width', 'randomize_floor']
+    return dict.fromkeys(parts, True)
+
+
 @dataclass(frozen=True)
 class GroundTruth:
     """
@@ -264,8 +277,9 @@ class FwmrSimulation:
                 image = floor_appearance.shade_floor(image, self._levels, rng)
                 image += floor_appearance.texture_offsets(image.shape, self.floor.resolution,
                                                           rng)
-            self._renderer.set_floor(FloorTexture(floor_appearance.to_grey_levels(image),
-                                                  self.floor.origin, self.floor.resolution))
+                image = floor_appearance.to_grey_levels(image)
+            self._renderer.set_floor(FloorTexture(image, self.floor.origin,
+                                                  self.floor.resolution))
         if config.randomize_lighting:
             self._lighting = floor_appearance.lighting_gain(self.camera.width,
                                                             self.camera.height, rng)

@@ -36,13 +36,13 @@ def test_texture_and_lighting_are_seeded_and_bounded():
     assert first.shape == (300, 500) and first.dtype == np.float32
     assert np.array_equal(first, again) and not np.array_equal(first, other)
     gain = floor_appearance.lighting_gain(480, 360, np.random.default_rng(4))
-    assert gain.shape == (360, 480, 1)
+    assert gain.shape == (360, 480, 3) and gain.dtype == np.uint8
     low, high = floor_appearance.GAIN_RANGE
     spread = 1.0 + floor_appearance.MAX_GRADIENT / 2.0
-    assert low / spread <= gain.min() <= gain.max() <= high * spread
+    assert 128 * low / spread - 1 <= gain.min() <= gain.max() <= 128 * high * spread + 1
     frame = np.full((360, 480, 3), 100, dtype=np.uint8)
     lit = floor_appearance.apply_lighting(frame, gain)
-    assert lit.dtype == np.uint8 and np.allclose(lit[..., 0], 100 * gain[..., 0], atol=1.0)
+    assert lit.dtype == np.uint8 and np.allclose(lit, 100.0 * gain / 128.0, atol=1.0)
 
 
 def test_every_part_off_paints_the_plain_floor(track):
