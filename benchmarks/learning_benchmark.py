@@ -22,16 +22,15 @@ import time
 from dqn_agent.config import preset, PRESETS
 from dqn_agent.inprocess import parse_assignment, train_in_process
 from dqn_agent.policy import make_controller
-from dqn_agent.reward import episode_terminated, REWARDS
+from dqn_agent.reward import episode_terminated, FORWARD_STEP_M, REWARDS
 from fwmr_sim.simulation import SimConfig
 from fwmr_sim.track_specs import resolve_track
 from line_camera.vns import VnsController
 from line_error_monitor.statistics import TrackingStatistics
 from line_error_monitor.task import LineFollowingTask
-from line_follow_contract.actions import PAPER_ACTIONS
+from line_follow_contract.actions import Action, PAPER_ACTIONS
 
 EVAL_TRACKS = ('default', 'seed:1001', 'seed:1002', 'seed:1003')
-FORWARD_STEP_M = 0.2 * 0.1  # F0.2 for one 0.1 s control period
 
 
 def evaluate(controller, spec: str, sim_config: SimConfig, lap_steps_factor: float) -> dict:
@@ -66,54 +65,104 @@ def evaluate(controller, spec: str, sim_config: SimConfig, lap_steps_factor: flo
     return summary
 
 
+# Behaviours that do not drive on, scored beside the VNS dead bands: under a reward where
+# parking never pays, each scores below every behaviour that drives.
+FIXED_BEHAVIOURS = (Action('parked', 0.0, 0.0), PAPER_ACTIONS[0], PAPER_ACTIONS[2])
+# A behaviour drives when most of its actions drive forward (dead band 0 dithers in place).
+DRIVING_SHARE = 0.5
+
+
+def _behaviour_steps(decide, spec: str, sim_config: SimConfig, lap_steps_factor: float):
+    """Yield ``(action, measurement, ground truth, advance m)`` of one lap attempt of ``spec``."""
+    track = resolve_track(spec)
+    with LineFollowingTask(track, sim_config) as task:
+        observation = task.reset(seed=0, random_start=False)
+        progress = observation.ground_truth.progress_m
+        for _ in range(int(lap_steps_factor * track.length / FORWARD_STEP_M)):
+            action = decide(observation.measurement)
+            observation = task.step(action.linear_x, action.angular_z)
+            truth = observation.ground_truth
+            yield action, observation.measurement, truth, truth.progress_m - progress
+            progress = truth.progress_m
+            if (episode_terminated(observation.measurement.error_px, observation.measurement.seen)
+                    or truth.laps >= 1):
+                return
+
+
+def _score_behaviour(decide, reset, tracks: list[str], sim_config: SimConfig,
+                     lap_steps_factor: float) -> dict:
+    """Return a behaviour's mean reward per step under every reward, RMSE, laps, forward share."""
+    totals = dict.fromkeys(REWARDS, 0.0)
+    steps = laps = forward = 0
+    square_sum = seen_steps = 0.0
+    for spec in tracks:
+        reset()
+        for action, measurement, truth, advance_m in _behaviour_steps(decide, spec, sim_config,
+                                                                      lap_steps_factor):
+            for name, reward in REWARDS.items():
+                try:
+                    totals[name] += reward(action, measurement.error_px, measurement.seen,
+                                           advance_m)
+                except ValueError:
+                    # No row of an action-keyed reward scores standing still: score what a
+                    # robot turning in place where the line stays in view earns, the turn
+                    # toward it (how a checkpoint parked on seed:1002).
+                    toward = PAPER_ACTIONS[2 if measurement.error_px > 0 else 0]
+                    totals[name] += reward(toward, measurement.error_px, measurement.seen,
+                                           advance_m)
+            steps += 1
+            forward += action.linear_x > 0.0
+            if measurement.seen:
+                square_sum += measurement.error_px ** 2
+                seen_steps += 1
+            laps += truth.laps >= 1
+    return {'rewards': {name: total / steps for name, total in totals.items()},
+            'rmse_px': (square_sum / max(seen_steps, 1)) ** 0.5, 'laps': laps,
+            'forward_share': forward / steps}
+
+
 def reward_alignment(tracks: list[str], sim_config: SimConfig, dead_bands: list[float],
                      lap_steps_factor: float) -> None:
     """
-    Score VNS policies of several dead bands with every reward (no training needed).
+    Score VNS dead bands and behaviours that do not drive on, under every reward (no training).
 
     An agent maximises its reward rate, so a reward that rewards precision must give the
-    most reward per step to the dead band that tracks best. For each dead band the baseline
-    drives one lap of each track (acting on the paper's rectangle error, as the reward does);
-    the table shows the mean reward per step each reward function gives that driving, next to
-    its RMSE and steps per lap.
+    most reward per step to the dead band that tracks best, and a reward under which parking
+    never pays gives standing still and turning in place less than any behaviour that drives.
+    Each behaviour drives one lap of each track from its start (VNS acting on the paper's
+    rectangle error, as the rewards do), until the line is off (lost or |error| > 220 px), the
+    lap is done or a step cap; the table shows the mean reward per step each reward function
+    gives that driving, next to its RMSE, laps and share of forward actions. Standing still
+    is scored, under rewards keyed on an action that drives or turns, as turning in place
+    toward the line while it stays in view.
     """
-    print('\nreward alignment: mean reward per step of the VNS baseline (rect error), '
-          'all tracks')
+    print('\nreward alignment: mean reward per step, all tracks')
     names = list(REWARDS)
-    print(f'{"dead band":>9} {"RMSE px":>8} {"steps/lap":>9} {"laps":>5} '
+    print(f'{"behaviour":>12} {"RMSE px":>8} {"laps":>5} {"fwd":>5} '
           + ' '.join(f'{name:>10}' for name in names))
+    rows = []
     for dead_band in dead_bands:
         controller = VnsController(dead_band_px=dead_band, feature='rect')
-        totals = dict.fromkeys(names, 0.0)
-        steps = laps = 0
-        square_sum = seen_steps = 0.0
-        lap_steps = []
-        for spec in tracks:
-            track = resolve_track(spec)
-            with LineFollowingTask(track, sim_config) as task:
-                observation = task.reset(seed=0, random_start=False)
-                controller.reset()
-                for step in range(int(lap_steps_factor * track.length / FORWARD_STEP_M)):
-                    action = PAPER_ACTIONS[controller.decide(observation.measurement)]
-                    observation = task.step(action.linear_x, action.angular_z)
-                    measurement = observation.measurement
-                    for name in names:
-                        totals[name] += REWARDS[name](action, measurement.error_px,
-                                                      measurement.seen)
-                    steps += 1
-                    if measurement.seen:
-                        square_sum += measurement.error_px ** 2
-                        seen_steps += 1
-                    if episode_terminated(measurement.error_px, measurement.seen):
-                        break
-                    if observation.ground_truth.laps >= 1:
-                        laps += 1
-                        lap_steps.append(step + 1)
-                        break
-        rmse = (square_sum / max(seen_steps, 1)) ** 0.5
-        per_lap = sum(lap_steps) / len(lap_steps) if lap_steps else float('nan')
-        print(f'{dead_band:>9.0f} {rmse:>8.1f} {per_lap:>9.0f} {laps:>2}/{len(tracks):<2} '
-              + ' '.join(f'{totals[name] / steps:>10.3f}' for name in names))
+        rows.append((f'VNS {dead_band:.0f} px', _score_behaviour(
+            lambda measurement: PAPER_ACTIONS[controller.decide(measurement)],
+            controller.reset, tracks, sim_config, lap_steps_factor)))
+    for action in FIXED_BEHAVIOURS:
+        label = 'parked' if action.name == 'parked' else f'{action.name} always'
+        rows.append((label, _score_behaviour(lambda measurement, action=action: action,
+                                             lambda: None, tracks, sim_config,
+                                             lap_steps_factor)))
+    for label, row in rows:
+        print(f'{label:>12} {row["rmse_px"]:>8.1f} {row["laps"]:>2}/{len(tracks):<2} '
+              f'{row["forward_share"]:>5.0%} '
+              + ' '.join(f'{row["rewards"][name]:>10.3f}' for name in names))
+    driving = [row for _, row in rows if row['forward_share'] > DRIVING_SHARE]
+    idle = [row for _, row in rows if row['forward_share'] <= DRIVING_SHARE]
+    for name in names:
+        worst_driving = min(row['rewards'][name] for row in driving)
+        best_idle = max(row['rewards'][name] for row in idle)
+        verdict = 'never pays' if best_idle < worst_driving else 'PAYS'
+        print(f'{name}: parking / turning in place {verdict} (best of them {best_idle:.3f}, '
+              f'worst driving {worst_driving:.3f})')
 
 
 def print_table(title: str, rows: list[dict]) -> None:

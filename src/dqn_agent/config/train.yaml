@@ -23,8 +23,9 @@ dqn_agent:
     frame_stack: 1
     state_size: 84
     action_set: paper
-    reward: precision
+    reward: progress
     max_episode_steps: 1500
+    lost_line_patience: 30
     random_start: true
     domain_randomization: true
     mirror_augmentation: true

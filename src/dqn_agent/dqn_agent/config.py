@@ -6,20 +6,23 @@ Two presets:
 * ``paper`` reproduces the paper: Table 2 reward, plain DQN with the squared loss of its
   eq. (6), one-step targets, single frames, the three paper actions, the default track only,
   always starting at the track's start pose.
-* ``default`` is the setup measured on this task (see each field's doc): the ``precision``
-  reward (Table 2's structure without its two flaws: turns pay only toward the line, and
-  accuracy below 80 px pays), Double DQN, Huber loss with gradient clipping, 3-step returns,
-  random start poses, both driving directions (reversed tracks and mirrored frames) and
-  several tracks.
+* ``default`` is the setup measured on this task (see each field's doc): the ``progress``
+  reward (Table 2's structure without its flaws: turns pay only toward the line, accuracy
+  below 80 px pays, and only driving on along the track pays: standing or turning in place
+  costs), a lost line searched for during ``lost_line_patience`` frames instead of ending the
+  episode at once, Double DQN, Huber loss with gradient clipping, 3-step returns, random start
+  poses, both driving directions (reversed tracks and mirrored frames) and several tracks.
 
-Why ``precision`` is the default reward (``benchmarks/learning_benchmark.py
+Why ``progress`` is the default reward (``benchmarks/learning_benchmark.py
 --reward-alignment``): an agent maximises its reward per step, so we scored the image-moment
-baseline driving with dead bands of 0-120 px on the rectangle error, one lap of each
-evaluation track, under each reward. Table 2 and ``corrected`` pay most for a 60 px dead band
-(RMSE 54 px; 20 px tracks at 24 px but earns less), so they cannot lead to the 50 px target;
-``precision`` pays most for 30 px (RMSE 30 px, every lap completed) and makes dithering in
-place (dead band 0) its worst policy. The issue's prototype showed the ``corrected`` fix is
-what stops the agent from dithering; ``precision`` keeps that fix.
+baseline driving with dead bands of 0-120 px on the rectangle error, and behaviours that do
+not drive on (standing still, turning in place), one lap of each evaluation track, under each
+reward. Table 2 and ``corrected`` pay most for a 60 px dead band (RMSE 54 px; 20 px tracks at
+24 px but earns less), so they cannot lead to the 50 px target; ``precision`` and ``progress``
+pay most for 30 px (RMSE 30 px, every lap completed). ``precision`` pays 0 for turning in
+place toward the line, however long: a checkpoint parked on seed:1002 that way. Under
+``progress`` standing still costs 0.25 per step (turning in place more), below every dead
+band that drives, even 120 px (-0.14; table in ``reward``'s docs and the benchmark).
 
 Epsilon convention: the paper's eq. (2) takes the greedy action when ``random < eps``; we use
 the standard convention (explore with probability ``eps``), so ``epsilon_start=1`` means fully
@@ -103,9 +106,11 @@ class DqnConfig(Settings):
                                           'graph train starts', 8, 1024)
     action_set: str = setting('paper', 'Actions: paper = L0.5 F0.2 R0.5, wide adds '
                                        'forward-and-turn actions', choices=ACTION_SET_NAMES)
-    reward: str = setting('precision', 'Reward: paper = Table 2 as written, corrected = '
-                                       'turns earn +0.5 only toward the line, precision = '
-                                       'also rewards small errors below 80 px',
+    reward: str = setting('progress', 'Reward: paper = Table 2 as written, corrected = '
+                                      'turns earn +0.5 only toward the line, precision = '
+                                      'also rewards small errors below 80 px, progress = '
+                                      'precision paid per cm of ground-truth progress along '
+                                      'the track, standing or turning in place costs',
                           choices=REWARD_NAMES)
     max_episode_steps: int = setting(1_500, 'Steps after which an episode is truncated (not '
                                             'terminated)', 1, 10**8)
@@ -197,10 +202,11 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 def saved_config(values: dict[str, Any]) -> DqnConfig:
     """
-    Return the config a checkpoint saved: its retired names ignored, later ones at defaults.
+    Return the config a checkpoint saved: its retired names ignored, later ones filled in.
 
-    A checkpoint of an earlier version lacks the parameters added since (``state_size``,
-    say); their defaults are what that version did.
+    A checkpoint of an earlier version lacks the parameters added since: they take the
+    value of ``ADDED_PARAMETERS`` that reproduces that version, else their default
+    (``state_size``: 84 is what every earlier version used).
     """
     return DqnConfig.from_values({**ADDED_PARAMETERS, **{
         name: value for name, value in values.items() if name not in RETIRED_PARAMETERS}})

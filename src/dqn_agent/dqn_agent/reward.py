@@ -1,5 +1,5 @@
 """
-The paper's Table 2 reward, its corrected and precision variants, and the episode rules.
+The paper's Table 2 reward, its corrected, precision and progress variants, the episode rules.
 
 Every reward is keyed on the PREVIOUS action (the one whose outcome is being judged) and the
 current signed error ``error_px = X_setpoint - X_feedback`` of a 480-px-wide frame (positive:
@@ -26,6 +26,19 @@ any          > 220 or line lost  -2, and the episode terminates
   (it costs a step of progress but sets up better forward rewards) and a turn away -1. Because
   a turn never pays more than going forward near the line, dithering in place is never worth
   it, while every pixel of error costs reward on every forward step, so correcting early pays.
+  But a turn toward the line pays 0 however long it lasts: turning in place forever costs
+  nothing, and a policy that parks where driving on looks risky loses nothing by it.
+* ``progress`` (the default): pays for what the robot achieves, measured in the simulator.
+  A step earns ``a * (1 - |e| / 80)`` (the accuracy term floored at -1), where ``a`` is the
+  progress along the track's centreline in that step in units of one F0.2 step (2 cm), clipped
+  to [-1, 1]; a step backwards along the track costs ``|a|`` whatever the error. Every step
+  also costs ``IDLE_COST * (1 - max(a, 0))``, the share of it not spent driving on, and a
+  turn away from the line costs up to -1 more (its turn share), as in ``precision``. So
+  standing still or turning in place costs ``IDLE_COST`` per step, never 0, and following the
+  line the wrong way (after a U-turn, or onto a neighbouring line) costs instead of paying.
+  Progress is training-time ground truth only (``/ground_truth/track_error`` in the graph,
+  ``GroundTruth`` in process); a policy never sees it. Without it for a step (a ground-truth
+  message that did not arrive) ``a`` is the commanded forward share of the action.
 
 Actions that both drive and turn (the ``wide`` set) are scored as a blend of the forward row
 and the turn row, weighted by how much of the action is turning:
@@ -41,8 +54,16 @@ from line_follow_contract.actions import Action, FORWARD_SPEED, TURN_RATE
 
 MAX_ERROR_PX = 220.0
 TERMINAL_REWARD = -2.0
+# The progress of one F0.2 step at the simulator's default control period of 0.1 s.
+FORWARD_STEP_M = FORWARD_SPEED * 0.1
+# What a step not spent driving on costs under ``progress``. The reward-alignment benchmark
+# needs more than 0.11 for standing still to score below even a 120 px dead band (which drives
+# 82% of its steps, badly); a 90-degree turn in place (31 steps) then costs about 8, as much as
+# four frames off the line.
+IDLE_COST = 0.25
 
-RewardFunction = Callable[[Action, float, bool], float]
+# (previous action, signed error px, line seen, ground-truth progress of the step in m or NaN)
+RewardFunction = Callable[[Action, float, bool, float], float]
 
 
 def episode_terminated(error_px: float, seen: bool) -> bool:
@@ -70,8 +91,9 @@ def _blend(action: Action, forward_reward: float, turn_reward: float) -> float:
     return (1.0 - weight) * forward_reward + weight * turn_reward
 
 
-def paper_reward(prev_action: Action, error_px: float, seen: bool) -> float:
-    """Table 2 of the paper as written."""
+def paper_reward(prev_action: Action, error_px: float, seen: bool,
+                 advance_m: float = math.nan) -> float:
+    """Table 2 of the paper as written (it reads the image only: ``advance_m`` is unused)."""
     if episode_terminated(error_px, seen):
         return TERMINAL_REWARD
     error = abs(error_px)
@@ -82,7 +104,8 @@ def paper_reward(prev_action: Action, error_px: float, seen: bool) -> float:
     return _blend(prev_action, -1.0, 0.5)
 
 
-def corrected_reward(prev_action: Action, error_px: float, seen: bool) -> float:
+def corrected_reward(prev_action: Action, error_px: float, seen: bool,
+                     advance_m: float = math.nan) -> float:
     """Table 2 with turns rewarded (+0.5) only toward the line; a turn away costs -1."""
     if episode_terminated(error_px, seen):
         return TERMINAL_REWARD
@@ -94,24 +117,49 @@ def corrected_reward(prev_action: Action, error_px: float, seen: bool) -> float:
     return _blend(prev_action, forward_reward, turn_reward)
 
 
-def precision_reward(prev_action: Action, error_px: float, seen: bool) -> float:
+def _accuracy(error_px: float) -> float:
+    """Return ``1 - |e| / 80``, floored at -1: 1 on the line, 0 at 80 px."""
+    return max(1.0 - abs(error_px) / 80.0, -1.0)
+
+
+def precision_reward(prev_action: Action, error_px: float, seen: bool,
+                     advance_m: float = math.nan) -> float:
     """Forward earns ``1 - |e|/80`` (>= -1); a turn toward the line 0, away -1."""
     if episode_terminated(error_px, seen):
         return TERMINAL_REWARD
-    forward_reward = max(1.0 - abs(error_px) / 80.0, -1.0)
     turn_reward = 0.0 if turns_toward_line(prev_action, error_px) else -1.0
-    return _blend(prev_action, forward_reward, turn_reward)
+    return _blend(prev_action, _accuracy(error_px), turn_reward)
+
+
+def progress_reward(prev_action: Action, error_px: float, seen: bool,
+                    advance_m: float = math.nan) -> float:
+    """Progress along the track times accuracy; standing or turning in place costs IDLE_COST."""
+    if episode_terminated(error_px, seen):
+        return TERMINAL_REWARD
+    forward = max(prev_action.linear_x, 0.0) / FORWARD_SPEED
+    turn = abs(prev_action.angular_z) / TURN_RATE
+    if math.isfinite(advance_m):
+        advance = min(max(advance_m / FORWARD_STEP_M, -1.0), 1.0)
+    else:
+        advance = min(forward, 1.0)
+    driving = advance * _accuracy(error_px) if advance > 0.0 else advance
+    idle = IDLE_COST * (1.0 - max(advance, 0.0))
+    away = 0.0
+    if turn > 0.0 and not turns_toward_line(prev_action, error_px):
+        away = turn / (forward + turn)
+    return driving - idle - away
 
 
 REWARDS: dict[str, RewardFunction] = {
     'paper': paper_reward,
     'corrected': corrected_reward,
     'precision': precision_reward,
+    'progress': progress_reward,
 }
 
 
 def reward_fn(name: str) -> RewardFunction:
-    """Return the reward function called ``name`` ('paper', 'corrected', 'precision')."""
+    """Return the reward function called ``name`` (one of REWARDS)."""
     try:
         return REWARDS[name]
     except KeyError:
@@ -132,23 +180,46 @@ class EpisodeRules:
     """
     Reward and episode end of the line-following task, shared by every trainer.
 
-    ``judge`` scores the previous action on the current error: termination (lost line or
-    |error| > 220 px) takes precedence over truncation (``max_episode_steps`` reached).
+    ``judge`` scores the previous action on the current error and the step's ground-truth
+    progress. Off the line (lost, or |error| > 220 px) every frame costs the reward's
+    off-line value (-2); the episode terminates once the robot has been off the line for more
+    than ``lost_line_patience`` frames in a row (0: at the first such frame, the paper's rule),
+    so a policy can learn to find the line again. Termination takes precedence over
+    truncation (``max_episode_steps`` reached). Call ``start_episode`` at every reset.
     """
 
-    def __init__(self, reward: str, actions: Sequence[Action], max_episode_steps: int) -> None:
+    def __init__(self, reward: str, actions: Sequence[Action], max_episode_steps: int,
+                 lost_line_patience: int = 0) -> None:
         self.reward = reward_fn(reward)
         self.actions = tuple(actions)
         self.max_episode_steps = max_episode_steps
+        self.lost_line_patience = lost_line_patience
+        self._off_line = 0
+        self._progress_m = math.nan
 
-    def judge(self, action_index: int, error_px: float, seen: bool,
-              episode_steps: int) -> StepOutcome:
+    def start_episode(self, progress_m: float | None = None) -> None:
+        """Begin an episode at ground-truth progress ``progress_m`` (None: not known)."""
+        self._off_line = 0
+        self._progress_m = math.nan if progress_m is None else float(progress_m)
+
+    def judge(self, action_index: int, error_px: float, seen: bool, episode_steps: int,
+              progress_m: float | None = None) -> StepOutcome:
         """Score ``actions[action_index]`` given the error it led to, at step ``episode_steps``."""
-        reward = self.reward(self.actions[action_index], error_px, seen)
-        if not seen or not math.isfinite(error_px):
-            return StepOutcome(reward, True, False, 'line lost')
-        if abs(error_px) > MAX_ERROR_PX:
-            return StepOutcome(reward, True, False, f'|error| {abs(error_px):.0f} px > 220 px')
+        progress = math.nan if progress_m is None else float(progress_m)
+        # NaN when either end is unknown: the reward then falls back on the command.
+        advance_m, self._progress_m = progress - self._progress_m, progress
+        reward = self.reward(self.actions[action_index], error_px, seen, advance_m)
+        if not episode_terminated(error_px, seen):
+            self._off_line = 0
+        else:
+            self._off_line += 1
+            if self._off_line > self.lost_line_patience:
+                return StepOutcome(reward, True, False, self._off_line_reason(error_px, seen))
         if episode_steps >= self.max_episode_steps:
             return StepOutcome(reward, False, True, f'{self.max_episode_steps} steps reached')
         return StepOutcome(reward, False, False, '')
+
+    def _off_line_reason(self, error_px: float, seen: bool) -> str:
+        lost = not seen or not math.isfinite(error_px)
+        reason = 'line lost' if lost else f'|error| {abs(error_px):.0f} px > 220 px'
+        return reason + (f' for {self._off_line} steps' if self.lost_line_patience else '')

@@ -7,10 +7,14 @@ import numpy as np
 import pytest
 
 
+PATIENCE = 5
+
+
 @pytest.fixture(scope='module')
 def env():
     """Return one environment on the default track (building a world takes a while)."""
-    environment = LineFollowingEnv('default', DqnConfig(max_episode_steps=30))
+    environment = LineFollowingEnv('default', DqnConfig(max_episode_steps=60,
+                                                        lost_line_patience=PATIENCE))
     yield environment
     environment.close()
 
@@ -51,17 +55,21 @@ def test_forward_on_the_line_is_truncated_at_the_step_cap():
     assert 'steps reached' in results[-1][4]['reason']
 
 
-def test_turning_in_place_loses_the_line_and_terminates(env):
+def test_turning_in_place_loses_the_line_and_terminates_after_the_patience(env):
     env.reset(seed=2)
+    off_line_rewards = []
     for step in range(200):
         _, reward, terminated, truncated, info = env.step(0)
-        if terminated:
+        if not info['seen'] or abs(info['error_px']) > 220:
+            off_line_rewards.append(reward)
+        if terminated or truncated:
             break
     assert terminated and not truncated
-    assert reward == -2.0
-    assert not info['seen'] or abs(info['error_px']) > 220
+    # Every frame off the line costs -2; the one after the patience ends the episode.
+    assert off_line_rewards == [-2.0] * (PATIENCE + 1)
+    assert info['reason'].endswith(f'for {PATIENCE + 1} steps')
     assert info['seen'] == ('error_px' in info)
-    assert step < 29
+    assert step < 29 + PATIENCE
 
 
 def test_frame_stack_observations():

@@ -1,9 +1,11 @@
-"""Every row of the paper's Table 2, the corrected and precision variants, episode rules."""
+"""Every row of the paper's Table 2, the corrected, precision and progress variants, episode rules."""
 
 import math
 
+from dqn_agent.config import preset, saved_config
 from dqn_agent.reward import (corrected_reward, episode_terminated, EpisodeRules,
-                              paper_reward, precision_reward, reward_fn, turn_weight)
+                              FORWARD_STEP_M, IDLE_COST, paper_reward, precision_reward,
+                              progress_reward, reward_fn, turn_weight)
 from line_follow_contract.actions import Action, PAPER_ACTIONS
 import pytest
 
@@ -35,7 +37,7 @@ def test_paper_reward_is_table_2(action, error_px, expected):
 
 @pytest.mark.parametrize('action', PAPER_ACTIONS)
 def test_lost_line_is_the_worst_case(action):
-    for reward in (paper_reward, corrected_reward, precision_reward):
+    for reward in (paper_reward, corrected_reward, precision_reward, progress_reward):
         assert reward(action, math.nan, False) == -2.0
         assert reward(action, 0.0, False) == -2.0
     assert episode_terminated(math.nan, False)
@@ -102,6 +104,7 @@ def test_reward_fn_names():
     assert reward_fn('paper') is paper_reward
     assert reward_fn('corrected') is corrected_reward
     assert reward_fn('precision') is precision_reward
+    assert reward_fn('progress') is progress_reward
     with pytest.raises(ValueError, match='unknown reward'):
         reward_fn('nope')
 
@@ -117,3 +120,93 @@ def test_episode_rules_terminate_before_they_truncate():
     assert (far.reward, far.terminated, far.truncated) == (-2.0, True, False)
     lost = rules.judge(2, math.nan, False, episode_steps=3)
     assert (lost.reward, lost.terminated, lost.reason) == (-2.0, True, 'line lost')
+
+
+STEP_M = FORWARD_STEP_M
+STOP = Action('stop', 0.0, 0.0)
+PROGRESS = [
+    # (action, error px, ground-truth advance m, reward): driving on pays accuracy x progress
+    (FORWARD, 0.0, STEP_M, 1.0), (FORWARD, 40.0, STEP_M, 0.5), (FORWARD, -80.0, STEP_M, 0.0),
+    (FORWARD, 0.0, STEP_M / 2, 0.5 - IDLE_COST / 2), (FORWARD, 0.0, 3 * STEP_M, 1.0),
+    (FORWARD, 160.0, STEP_M, -1.0),
+    # standing still or turning in place costs IDLE_COST, a turn away costs 1 more
+    (STOP, 10.0, 0.0, -IDLE_COST), (RIGHT, 50.0, 0.0, -IDLE_COST),
+    (LEFT, 50.0, 0.0, -IDLE_COST - 1.0),
+    # backwards along the track costs, however close to the line
+    (FORWARD, 0.0, -STEP_M, -1.0 - IDLE_COST),
+    # without ground truth the command stands in for the progress
+    (FORWARD, 40.0, math.nan, 0.5), (RIGHT, 50.0, math.nan, -IDLE_COST),
+    (FORWARD, 250.0, STEP_M, -2.0), (STOP, math.nan, 0.0, -2.0),
+]
+
+
+@pytest.mark.parametrize('action, error_px, advance_m, expected', PROGRESS)
+def test_progress_reward_values(action, error_px, advance_m, expected):
+    seen = math.isfinite(error_px)
+    assert progress_reward(action, error_px, seen, advance_m) == pytest.approx(expected)
+
+
+def test_under_the_progress_reward_parking_always_costs_and_driving_on_the_line_pays():
+    for error in (0.0, 5.0, -30.0, 79.0, -150.0, 219.0):
+        for action in (STOP, LEFT, RIGHT):
+            assert progress_reward(action, error, True, 0.0) <= -IDLE_COST
+        for turn in (LEFT, RIGHT):
+            # a turn in place can never beat standing still, which never pays
+            assert progress_reward(turn, error, True, 0.0) <= progress_reward(
+                STOP, error, True, 0.0) < 0.0
+    for error in (0.0, 20.0, -60.0, 79.0):
+        assert progress_reward(FORWARD, error, True, STEP_M) > 0.0
+    # the precision reward it replaces paid 0 for turning in place toward the line
+    assert precision_reward(RIGHT, 50.0, True) == 0.0
+
+
+def test_the_rules_measure_progress_within_an_episode():
+    rules = EpisodeRules('progress', PAPER_ACTIONS, max_episode_steps=100)
+    rules.start_episode(5.0)
+    assert rules.judge(1, 0.0, True, 1, 5.0 + STEP_M).reward == pytest.approx(1.0)
+    assert rules.judge(0, 30.0, True, 2, 5.0 + STEP_M).reward == pytest.approx(-IDLE_COST - 1)
+    # a step without ground truth falls back on the command, and so does the one after it
+    assert rules.judge(1, 40.0, True, 3, None).reward == pytest.approx(0.5)
+    assert rules.judge(2, 40.0, True, 4, 9.0).reward == pytest.approx(-IDLE_COST)
+    rules.start_episode(0.0)
+    assert rules.judge(1, 0.0, True, 1, -STEP_M).reward == pytest.approx(-1 - IDLE_COST)
+
+
+def test_off_the_line_each_frame_costs_and_the_episode_ends_after_the_patience():
+    rules = EpisodeRules('progress', PAPER_ACTIONS, max_episode_steps=100,
+                         lost_line_patience=3)
+    rules.start_episode(0.0)
+    searching = [rules.judge(0, math.nan, False, step, 0.0) for step in (1, 2, 3)]
+    assert [(outcome.reward, outcome.terminated, outcome.truncated)
+            for outcome in searching] == [(-2.0, False, False)] * 3
+    # finding the line again starts the count afresh
+    assert not rules.judge(0, 100.0, True, 4, 0.0).terminated
+    for step in (5, 6, 7):
+        assert not rules.judge(0, -230.0, True, step, 0.0).terminated
+    ended = rules.judge(0, math.nan, False, 8, 0.0)
+    assert (ended.reward, ended.terminated, ended.truncated) == (-2.0, True, False)
+    assert ended.reason == 'line lost for 4 steps'
+    # the step cap truncates an episode still searching within its patience
+    rules.start_episode(0.0)
+    capped = rules.judge(0, math.nan, False, 100, 0.0)
+    assert (capped.terminated, capped.truncated) == (False, True)
+    # and a new episode forgets the frames off the line of the last one
+    rules.start_episode(0.0)
+    rules.judge(0, math.nan, False, 1, 0.0)
+    rules.start_episode(0.0)
+    assert not any(rules.judge(0, math.nan, False, step, 0.0).terminated for step in (1, 2, 3))
+
+
+def test_the_paper_preset_keeps_the_paper_rules_and_the_default_searches():
+    paper = preset('paper')
+    assert (paper.reward, paper.lost_line_patience) == ('paper', 0)
+    rules = EpisodeRules(paper.reward, PAPER_ACTIONS, paper.max_episode_steps,
+                         paper.lost_line_patience)
+    lost = rules.judge(1, math.nan, False, 1)
+    assert (lost.reward, lost.terminated, lost.reason) == (-2.0, True, 'line lost')
+    default = preset('default')
+    assert default.reward == 'progress' and default.lost_line_patience > 0
+    # a run saved before the patience existed resumes with the rule it was trained with
+    saved = {name: value for name, value in default.values().items()
+             if name != 'lost_line_patience'}
+    assert saved_config(saved).lost_line_patience == 0

@@ -75,11 +75,12 @@ def read_csv(path):
         return list(csv.DictReader(handle))
 
 
-def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path):
-    config = small_config(reward='corrected')
+@pytest.mark.parametrize('reward', ['corrected', 'progress'])
+def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path, reward):
+    config = small_config(reward=reward, lost_line_patience=3)
     session = TrainingSession(config, tmp_path / 'run')
     toy = ToyLine(0)
-    rules = EpisodeRules('corrected', PAPER_ACTIONS, config.max_episode_steps)
+    rules = EpisodeRules(reward, PAPER_ACTIONS, config.max_episode_steps, 3)
     expected_rewards, episode_reward, episode_steps, previous = [], 0.0, 0, None
     ends, forward_shares, forward = [], [], 0
     for _ in range(600):
@@ -87,10 +88,12 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path):
             toy.reset()
         state, measurement, truth = toy.observe()
         decision = session.on_frame(state, measurement, truth)
-        if previous is not None:
+        if previous is None:
+            rules.start_episode(truth.progress_m)
+        else:
             episode_steps += 1
             outcome = rules.judge(previous, measurement.error_px, measurement.seen,
-                                  episode_steps)
+                                  episode_steps, truth.progress_m)
             episode_reward += outcome.reward
             forward += previous == 1
         if decision.episode_over:
