@@ -55,8 +55,8 @@ def _parse_arguments(argv) -> argparse.Namespace:
                         help='continue a run (default: the newest under runs/)')
     parser.add_argument('--preset', choices=sorted(PRESETS), default='default',
                         help="'paper' reproduces the paper exactly; 'default' is the corrected "
-                             'setup (precision reward, Double DQN, Huber, 3-step returns, '
-                             'random starts, both directions)')
+                             'setup (progress reward, lost-line search, Double DQN, Huber, '
+                             '3-step returns, random starts, both directions)')
     parser.add_argument('--attach', action='store_true',
                         help='train against a graph that is already running (start no children)')
     parser.add_argument('--record', action='store_true',
