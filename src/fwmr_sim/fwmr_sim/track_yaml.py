@@ -292,6 +292,41 @@ def _image_to_world(meta: _MapYaml, height: int) -> np.ndarray:
     return rotate @ to_map
 
 
+def _floor_image(grey: np.ndarray, mask: np.ndarray, meta: _MapYaml,
+                 image_to_world: np.ndarray) -> FloorImage | None:
+    """
+    Return the map image as the floor, turned to the world's axes if ``origin`` has a yaw.
+
+    A turned image is resampled at its own resolution over its bounding box (bilinear for
+    the grey levels, nearest for the line mask; the floor's median edge shade around it).
+    None where that box would be over MAX_IMAGE_PIXELS: the floor is then painted.
+    """
+    res = meta.resolution
+    if meta.origin[2] == 0.0:
+        return FloorImage(grey, meta.origin[:2], res, mask)
+    height, width = grey.shape
+    corners = image_to_world @ np.array([[-0.5, -0.5, height - 0.5, height - 0.5],
+                                         [-0.5, width - 0.5, -0.5, width - 0.5],
+                                         [1.0, 1.0, 1.0, 1.0]])
+    low, high = corners[:2].min(axis=1), corners[:2].max(axis=1)
+    # The epsilon keeps a quarter turn of an exact raster from gaining a pixel.
+    cols, rows = (int(math.ceil(extent / res - 1e-6)) for extent in high - low)
+    if cols * rows > MAX_IMAGE_PIXELS:
+        return None
+    # Turned pixel (col, row) -> world -> image (row, col), then swapped to OpenCV's (x, y).
+    turned_to_world = np.array([[res, 0.0, low[0] + 0.5 * res],
+                                [0.0, -res, low[1] + (rows - 0.5) * res], [0.0, 0.0, 1.0]])
+    to_image = (np.linalg.inv(image_to_world) @ turned_to_world)[[1, 0]]
+    edge = np.concatenate([grey[0], grey[-1], grey[:, 0], grey[:, -1]])
+    image = cv2.warpAffine(grey, to_image, (cols, rows),
+                           flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=float(np.median(edge)))
+    line = cv2.warpAffine(mask.astype(np.uint8), to_image, (cols, rows),
+                          flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return FloorImage(image, (float(low[0]), float(low[1])), res, line.astype(bool))
+
+
 def load_track_yaml(path, *, confined: bool = False,
                     timeout_s: float = LOAD_TIMEOUT_S) -> Track:
     """
@@ -311,8 +346,7 @@ def load_track_yaml(path, *, confined: bool = False,
     point nearest ``start`` in the direction of its yaw, smoothed and resampled at 5 mm:
     the centreline, for ground truth, progress and laps. The image itself, its grey levels
     at its resolution and origin, is the track's :class:`~fwmr_sim.track.FloorImage`: the
-    floor the simulated camera sees (with an ``origin`` yaw of 0; a rotated map's floor is
-    painted from the centreline instead).
+    floor the simulated camera sees (see :func:`_floor_image` for a turned map).
     ``confined``: the YAML path must be relative and inside the working directory, and the
     image inside the YAML's folder (links followed), for a path an untrusted peer names.
     Loading takes at most about ``timeout_s``. Every problem raises :class:`TrackError`
@@ -356,9 +390,7 @@ def load_track_yaml(path, *, confined: bool = False,
     if line_width is None:
         length = float(np.hypot(*(np.roll(world, -1, axis=0) - world).T).sum())
         line_width = round(piece.area * res * res / length, 4)
-    floor = None
-    if meta.origin[2] == 0.0:
-        floor = FloorImage(np.rint(grey).astype(np.uint8), meta.origin[:2], res, mask)
+    floor = _floor_image(np.rint(grey).astype(np.uint8), mask, meta, image_to_world)
     del grey, mask
     track = Track.along_loop(path.stem, world, meta.start, line_width, floor=floor)
     after, before = track.pose_at(0.02), track.pose_at(-0.02)

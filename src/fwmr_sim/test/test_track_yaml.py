@@ -76,7 +76,12 @@ def test_loader_follows_map_server_semantics(tmp_path):
     turned = dict(document, image='turned.png', origin=[
         document['origin'][0], document['origin'][1] + height * 0.01, -math.pi / 2.0])
     (tmp_path / 'turned.yaml').write_text(yaml.safe_dump(turned))
-    assert hausdorff(load_track_yaml(tmp_path / 'turned.yaml'), reference) < 0.01
+    turned_track = load_track_yaml(tmp_path / 'turned.yaml')
+    assert hausdorff(turned_track, reference) < 0.01
+    # Its floor is the file's image turned back onto the world's axes, pixel for pixel.
+    assert np.array_equal(turned_track.floor.image, reference.floor.image)
+    assert np.array_equal(turned_track.floor.line_mask, reference.floor.line_mask)
+    assert turned_track.floor.origin == pytest.approx(reference.floor.origin, abs=1e-9)
 
 
 def test_loader_ignores_specks(tmp_path):
