@@ -5,7 +5,8 @@ from pathlib import Path
 from ament_index_python.packages import get_package_share_directory
 from line_camera import line_camera_node, vns_follower_node
 from line_follow_contract.parameters import own_parameter_names
-from line_follow_contract.settings import load_parameter_file, parameter_defaults
+from line_follow_contract.settings import (load_parameter_file, parameter_defaults,
+                                           parameter_file_text)
 import pytest
 
 NODES = [('line_camera', line_camera_node.LineCameraNode, line_camera_node.PARAMETERS),
@@ -16,7 +17,9 @@ NODES = [('line_camera', line_camera_node.LineCameraNode, line_camera_node.PARAM
 def test_yaml_equals_declared_defaults(context, name, node_class, table):
     path = Path(get_package_share_directory('line_camera')) / 'config' / f'{name}.yaml'
     from_file = load_parameter_file(path, name)
-    assert from_file == parameter_defaults(table)
+    defaults = parameter_defaults(table)
+    # On a failure the message is the file's parameters as they should be.
+    assert from_file == defaults, parameter_file_text(name, defaults)
     node = node_class(context=context)
     try:
         declared = {key: node.get_parameter(key).value for key in own_parameter_names(node)}
