@@ -72,11 +72,12 @@ FIXED_BEHAVIOURS = (Action('parked', 0.0, 0.0), PAPER_ACTIONS[0], PAPER_ACTIONS[
 DRIVING_SHARE = 0.5
 
 
-def _behaviour_steps(decide, spec: str, sim_config: SimConfig, lap_steps_factor: float):
+def _behaviour_steps(decide, spec: str, sim_config: SimConfig, lap_steps_factor: float,
+                     random_start: bool):
     """Yield ``(action, measurement, ground truth, advance m)`` of one lap attempt of ``spec``."""
     track = resolve_track(spec)
     with LineFollowingTask(track, sim_config) as task:
-        observation = task.reset(seed=0, random_start=False)
+        observation = task.reset(seed=0, random_start=random_start)
         progress = observation.ground_truth.progress_m
         for _ in range(int(lap_steps_factor * track.length / FORWARD_STEP_M)):
             action = decide(observation.measurement)
@@ -90,15 +91,15 @@ def _behaviour_steps(decide, spec: str, sim_config: SimConfig, lap_steps_factor:
 
 
 def _score_behaviour(decide, reset, tracks: list[str], sim_config: SimConfig,
-                     lap_steps_factor: float) -> dict:
+                     lap_steps_factor: float, random_start: bool = False) -> dict:
     """Return a behaviour's mean reward per step under every reward, RMSE, laps, forward share."""
     totals = dict.fromkeys(REWARDS, 0.0)
     steps = laps = forward = 0
     square_sum = seen_steps = 0.0
     for spec in tracks:
         reset()
-        for action, measurement, truth, advance_m in _behaviour_steps(decide, spec, sim_config,
-                                                                      lap_steps_factor):
+        for action, measurement, truth, advance_m in _behaviour_steps(
+                decide, spec, sim_config, lap_steps_factor, random_start):
             for name, reward in REWARDS.items():
                 try:
                     totals[name] += reward(action, measurement.error_px, measurement.seen,
@@ -132,9 +133,10 @@ def reward_alignment(tracks: list[str], sim_config: SimConfig, dead_bands: list[
     Each behaviour drives one lap of each track from its start (VNS acting on the paper's
     rectangle error, as the rewards do), until the line is off (lost or |error| > 220 px), the
     lap is done or a step cap; the table shows the mean reward per step each reward function
-    gives that driving, next to its RMSE, laps and share of forward actions. Standing still
-    is scored, under rewards keyed on an action that drives or turns, as turning in place
-    toward the line while it stays in view.
+    gives that driving, next to its RMSE, laps and share of forward actions. The behaviours
+    that do not drive on start from a seeded random pose near the line (as training episodes
+    do), not on it; standing still is scored, under rewards keyed on an action that drives or
+    turns, as turning in place toward the line while it stays in view.
     """
     print('\nreward alignment: mean reward per step, all tracks')
     names = list(REWARDS)
@@ -150,7 +152,7 @@ def reward_alignment(tracks: list[str], sim_config: SimConfig, dead_bands: list[
         label = 'parked' if action.name == 'parked' else f'{action.name} always'
         rows.append((label, _score_behaviour(lambda measurement, action=action: action,
                                              lambda: None, tracks, sim_config,
-                                             lap_steps_factor)))
+                                             lap_steps_factor, random_start=True)))
     for label, row in rows:
         print(f'{label:>12} {row["rmse_px"]:>8.1f} {row["laps"]:>2}/{len(tracks):<2} '
               f'{row["forward_share"]:>5.0%} '

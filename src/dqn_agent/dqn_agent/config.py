@@ -20,9 +20,10 @@ not drive on (standing still, turning in place), one lap of each evaluation trac
 reward. Table 2 and ``corrected`` pay most for a 60 px dead band (RMSE 54 px; 20 px tracks at
 24 px but earns less), so they cannot lead to the 50 px target; ``precision`` and ``progress``
 pay most for 30 px (RMSE 30 px, every lap completed). ``precision`` pays 0 for turning in
-place toward the line, however long: a checkpoint parked on seed:1002 that way. Under
-``progress`` standing still costs 0.25 per step (turning in place more), below every dead
-band that drives, even 120 px (-0.14; table in ``reward``'s docs and the benchmark).
+place toward the line, however long (a checkpoint parked on seed:1002 that way): a parked
+robot scores 0.000 per step, above the 120 px dead band's -0.091. Under ``progress`` it
+scores -0.250 (turning in place less), below every dead band that drives, even 120 px
+(-0.135); the four tracks, 2026-12-17.
 
 Epsilon convention: the paper's eq. (2) takes the greedy action when ``random < eps``; we use
 the standard convention (explore with probability ``eps``), so ``epsilon_start=1`` means fully
@@ -132,6 +133,10 @@ class DqnConfig(Settings):
          'reversed:seed:2', 'seed:3', 'reversed:seed:3'],
         "Track specs trained on in turn, one per episode ('default', a built-in name, "
         "'seed:N', a YAML path, each optionally prefixed 'reversed:')")
+    robots: int = setting(1, 'Robots trained on at once, one learner and one replay memory for '
+                             'all: 1 = the graph in the root namespace; N > 1 = N actor graphs '
+                             'under /robot_0 .. /robot_{N-1}, each with its own tracks and seeds',
+                          1, 64)
     checkpoint_interval: int = setting(10_000, 'Steps between checkpoints (last.pt)', 1, 10**9)
     eval_interval: int = setting(10_000, 'Steps between held-out evaluations: the greedy policy '
                                          'drives one lap of each eval_tracks track in a child '
