@@ -24,9 +24,9 @@ Core module: numpy and OpenCV only; no ROS.
 from dataclasses import dataclass
 from functools import cached_property
 import math
-from typing import NamedTuple
 
 import cv2
+from fwmr_sim.floor_raster import FloorImage, LineBand
 from fwmr_sim.segment_grid import CHUNK_ELEMENTS, SegmentGrid, Segments
 import numpy as np
 
@@ -46,22 +46,6 @@ class TrackError(ValueError):
 def wrap_angle(angle):
     """Wrap radians to [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@dataclass(frozen=True, eq=False)
-class FloorImage:
-    """
-    A floor's own picture (a track file's image): what the simulated camera sees there.
-
-    ``image``: (H, W) uint8 grey levels in map_server orientation (see the module docstring);
-    ``origin``: world (x, y) of its lower-left corner; ``resolution``: m/px; ``line_mask``:
-    (H, W) bool, the pixels map_server calls occupied (the line).
-    """
-
-    image: np.ndarray
-    origin: tuple[float, float]
-    resolution: float
-    line_mask: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -345,7 +329,7 @@ class Track:
         band = self.line_band(resolution, margin, 0.5 * self.line_width)
         return band.paint(self.line_width, floor_value, line_value, antialias), band.origin
 
-    def line_band(self, resolution: float, margin: float, reach: float) -> 'LineBand':
+    def line_band(self, resolution: float, margin: float, reach: float) -> LineBand:
         """
         Return the pixels of a :meth:`rasterize` grid near the line, with their distances.
 
@@ -377,33 +361,3 @@ class Track:
                                           ymin + (height - band_rows - 0.5) * resolution)
         return LineBand((height, width), (xmin, ymin), resolution, band_rows, band_cols,
                         np.abs(lateral) / resolution)
-
-
-class LineBand(NamedTuple):
-    """
-    Raster pixels near a line, to paint it at any width (see :meth:`Track.line_band`).
-
-    ``shape``, ``origin`` and ``resolution`` describe the grid; ``rows``, ``cols`` and
-    ``distance`` (to the centreline, in pixels) its pixels near the line.
-    """
-
-    shape: tuple[int, int]
-    origin: tuple[float, float]
-    resolution: float
-    rows: np.ndarray
-    cols: np.ndarray
-    distance: np.ndarray
-
-    def paint(self, line_width: float, floor_value: int, line_value: int,
-              antialias: bool) -> np.ndarray:
-        """Return the (H, W) uint8 raster of a line ``line_width`` m wide (see rasterize)."""
-        image = np.full(self.shape, floor_value, dtype=np.uint8)
-        half_width = 0.5 * line_width / self.resolution
-        if antialias:
-            coverage = np.clip(half_width - self.distance + 0.5, 0.0, 1.0)
-            shade = floor_value + coverage * (float(line_value) - floor_value)
-            image[self.rows, self.cols] = np.rint(shade).astype(np.uint8)
-        else:
-            inside = self.distance <= half_width
-            image[self.rows[inside], self.cols[inside]] = line_value
-        return image

@@ -11,10 +11,11 @@ from pathlib import Path
 from typing import Callable
 
 from fwmr_sim.builtin_tracks import builtin_track, BUILTIN_TRACK_SPECS, BUILTIN_TRACKS
+from fwmr_sim.map_file import MAX_PATH_CHARS
 from fwmr_sim.track import Track, TrackError
 from fwmr_sim.track_generator import generate_track
 from fwmr_sim.track_kinds import kind_track, TRACK_KINDS
-from fwmr_sim.track_yaml import LOAD_TIMEOUT_S, load_track_yaml, MAX_PATH_CHARS
+from fwmr_sim.track_yaml import LOAD_TIMEOUT_S, load_track_yaml
 
 SEEDED_TRACKS: dict[str, Callable[[int], Track]] = {
     'seed': generate_track, **{kind: partial(kind_track, kind) for kind in TRACK_KINDS}}
