@@ -34,7 +34,7 @@ _GAIN_ONE = 128.0
 def shade_floor(image: np.ndarray, levels: tuple[float, float],
                 rng: np.random.Generator) -> np.ndarray:
     """
-    Return a float32 copy of a grey floor raster with new line and floor shades.
+    Return a copy of a uint8 grey floor raster with new line and floor shades.
 
     ``levels`` are the raster's (line, floor) grey levels; the map from them to a line shade
     drawn from :data:`LINE_SHADE_RANGE` and a floor shade from :data:`FLOOR_SHADE_RANGE` is
@@ -42,8 +42,9 @@ def shade_floor(image: np.ndarray, levels: tuple[float, float],
     """
     line, floor = levels
     new_line, new_floor = rng.uniform(*LINE_SHADE_RANGE), rng.uniform(*FLOOR_SHADE_RANGE)
-    scale = np.float32((new_floor - new_line) / max(1.0, floor - line))
-    return (image.astype(np.float32) - np.float32(line)) * scale + np.float32(new_line)
+    scale = (new_floor - new_line) / max(1.0, floor - line)
+    # One saturating uint8 pass: a float copy of a 5-megapixel floor costs ten times more.
+    return cv2.addWeighted(image, scale, image, 0.0, new_line - scale * line)
 
 
 def texture_offsets(shape: tuple[int, int], resolution: float,
@@ -74,11 +75,10 @@ def texture_offsets(shape: tuple[int, int], resolution: float,
     return offsets
 
 
-def to_grey_levels(image: np.ndarray) -> np.ndarray:
-    """Round and clip a float32 raster to uint8 grey levels (in place: ``image`` changes)."""
-    # OpenCV rounds and saturates in one pass, ten times faster than numpy's rint and clip.
-    np.maximum(image, np.float32(0.0), out=image)
-    return cv2.convertScaleAbs(image)
+def add_texture(image: np.ndarray, resolution: float, rng: np.random.Generator) -> np.ndarray:
+    """Return a uint8 floor raster plus :func:`texture_offsets`, rounded and saturated."""
+    offsets = texture_offsets(image.shape, resolution, rng)
+    return cv2.add(image, offsets, dtype=cv2.CV_8U)
 
 
 def lighting_gain(width: int, height: int, rng: np.random.Generator) -> np.ndarray:

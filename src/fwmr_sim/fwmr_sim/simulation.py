@@ -274,10 +274,9 @@ class FwmrSimulation:
             if config.randomize_line_width and self._band is not None:
                 image = self._paint(rng.uniform(*floor_appearance.LINE_WIDTH_RANGE))
             if config.randomize_floor:
-                image = floor_appearance.shade_floor(image, self._levels, rng)
-                image += floor_appearance.texture_offsets(image.shape, self.floor.resolution,
-                                                          rng)
-                image = floor_appearance.to_grey_levels(image)
+                image = floor_appearance.add_texture(
+                    floor_appearance.shade_floor(image, self._levels, rng),
+                    self.floor.resolution, rng)
             self._renderer.set_floor(FloorTexture(image, self.floor.origin,
                                                   self.floor.resolution))
         if config.randomize_lighting:

@@ -21,12 +21,15 @@ def track():
 
 def test_shade_floor_maps_line_and_floor_levels_into_their_ranges():
     image = np.array([[LINE_GREY, FLOOR_GREY]], dtype=np.uint8)
+    low_line, high_line = floor_appearance.LINE_SHADE_RANGE
+    low_floor, high_floor = floor_appearance.FLOOR_SHADE_RANGE
     for seed in range(20):
-        line, floor = floor_appearance.shade_floor(image, (LINE_GREY, FLOOR_GREY),
-                                                   np.random.default_rng(seed))[0]
-        assert floor_appearance.LINE_SHADE_RANGE[0] <= line <= floor_appearance.LINE_SHADE_RANGE[1]
-        assert floor_appearance.FLOOR_SHADE_RANGE[0] <= floor \
-            <= floor_appearance.FLOOR_SHADE_RANGE[1]
+        shaded = floor_appearance.shade_floor(image, (LINE_GREY, FLOOR_GREY),
+                                              np.random.default_rng(seed))
+        assert shaded.dtype == np.uint8
+        line, floor = shaded[0]
+        assert low_line - 0.5 <= line <= high_line + 0.5
+        assert low_floor - 0.5 <= floor <= high_floor + 0.5
 
 
 def test_texture_and_lighting_are_seeded_and_bounded():
@@ -35,6 +38,9 @@ def test_texture_and_lighting_are_seeded_and_bounded():
     other = floor_appearance.texture_offsets((300, 500), 0.002, np.random.default_rng(5))
     assert first.shape == (300, 500) and first.dtype == np.float32
     assert np.array_equal(first, again) and not np.array_equal(first, other)
+    floor = np.full((300, 500), 120, dtype=np.uint8)
+    textured = floor_appearance.add_texture(floor, 0.002, np.random.default_rng(4))
+    assert np.array_equal(textured, np.clip(np.rint(120.0 + first), 0, 255))
     gain = floor_appearance.lighting_gain(480, 360, np.random.default_rng(4))
     assert gain.shape == (360, 480, 3) and gain.dtype == np.uint8
     low, high = floor_appearance.GAIN_RANGE
