@@ -16,6 +16,8 @@ from ros2cli_compat.real_ros2 import find_other_ros2
 from ros2cli_support import (load_reference, make_package, PROJECT_NODES, read_line, ros2_env,
                              run_ros2, start_ros2, stop, write_script)
 
+# The commands of ``ros2 --help``, in its order.
+ROS2_COMMANDS = ('doctor', 'interface', 'node', 'param', 'pkg', 'run', 'service', 'topic', 'wtf')
 # An executable that shows what it was given: its arguments, one a line, then exits with $1.
 ECHO_ARGUMENTS = 'for argument in "$@"; do echo "$argument"; done; exit "$1"'
 # An executable that says when it got Ctrl-C, and exits with status 5 then.
@@ -148,8 +150,7 @@ def test_an_unknown_command_offers_the_commands_as_ros2cli():
     assert result.returncode == 2
     assert result.stderr.endswith(
         'ros2: error: argument Call `ros2 <command> -h` for more detailed usage.: invalid '
-        "choice: 'nosuchverb' (choose from 'doctor', 'interface', 'node', 'param', 'pkg', "
-        "'run', 'service', 'topic', 'wtf')\n")
+        f"choice: 'nosuchverb' (choose from {', '.join(map(repr, ROS2_COMMANDS))})\n")
 
 
 @pytest.mark.parametrize('arguments', [

@@ -1,12 +1,13 @@
 """Look-ups in the ROS graph: topics, their types, nodes and services (ros2topic/ros2node API)."""
 
+import argparse
 from dataclasses import dataclass
 import math
 import time
 from typing import Any, List, Optional, Tuple
 
 from ros2cli_compat.api.interfaces import get_message
-from ros2cli_compat.api.node import POLL_PERIOD_S
+from ros2cli_compat.api.node import add_node_arguments, POLL_PERIOD_S
 
 
 def is_hidden_name(name: str) -> bool:
@@ -28,6 +29,27 @@ def get_service_names_and_types(node: Any, include_hidden_services: bool = False
     return sorted(
         (name, types) for name, types in node.get_service_names_and_types()
         if include_hidden_services or not is_hidden_name(name))
+
+
+def add_list_arguments(parser: argparse.ArgumentParser, noun: str) -> None:
+    """Add the arguments that ``ros2 topic list`` and ``ros2 service list`` share (``noun``)."""
+    add_node_arguments(parser)
+    parser.add_argument(
+        '-t', '--show-types', action='store_true',
+        help=f'Additionally show the {noun} type')
+    parser.add_argument(
+        '-c', f'--count-{noun}s', action='store_true',
+        help=f'Only display the number of {noun}s discovered')
+    parser.add_argument(
+        f'--include-hidden-{noun}s', action='store_true',
+        help=f'Consider hidden {noun}s as well')
+
+
+def print_names_and_types(names_and_types: List[Tuple[str, List[str]]], show_types: bool
+                          ) -> None:
+    """Print one name a line, followed by its types in brackets when ``show_types``."""
+    for name, types in names_and_types:
+        print(f"{name} [{', '.join(types)}]" if show_types else name)
 
 
 @dataclass(frozen=True)
@@ -107,6 +129,18 @@ def get_msg_class(node: Any, topic_name: str, discovery_deadline: float,
         raise RuntimeError(f"Cannot echo topic '{topic_name}', as it contains more than one "
                            f"type: [{', '.join(types)}]")
     return get_message(types[0])
+
+
+def wait_for_topic(direct: Any, topic_name: str) -> Tuple[str, Optional[Any]]:
+    """
+    Return a topic's expanded name and its message class, waiting until it is published.
+
+    As ``get_msg_class`` with ``blocking``, on the node of ``direct`` (a ``DirectNode``):
+    the message class is None only when the wait ended with Ctrl-C.
+    """
+    expanded = expand_topic_name(direct.node, topic_name)
+    return expanded, get_msg_class(direct.node, topic_name, direct.discovery_deadline,
+                                   blocking=True)
 
 
 def get_absolute_node_name(node_name: Optional[str]) -> Optional[str]:

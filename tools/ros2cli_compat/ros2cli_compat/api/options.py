@@ -55,6 +55,14 @@ def compile_filter(expression: Optional[str]) -> Optional[Callable[[Any], bool]]
     return matches
 
 
+def add_values_argument(parser: argparse.ArgumentParser, filled: str, example: str) -> None:
+    """Add the optional positional YAML ``values`` that fill ``filled`` (``pub``/``call``)."""
+    parser.add_argument(
+        'values', nargs='?', default='{}',
+        help=f'Values to fill the {filled} with in YAML format (e.g. "{example}"), '
+             f'otherwise the {filled} will be published with default values')
+
+
 def add_stdin_argument(parser: argparse.ArgumentParser) -> None:
     """Add ``--stdin``: the YAML values are read from standard input instead of the argument."""
     parser.add_argument(

@@ -7,37 +7,39 @@ _QOS_OVERRIDES = ('qos_reliability', 'qos_durability', 'qos_depth', 'qos_history
                   'qos_liveliness', 'qos_liveliness_lease_duration_seconds')
 
 
+def _policies() -> tuple:
+    """Return the ``--qos-*`` policy overrides: (field, rclpy policy enum, help's subject)."""
+    from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSLivelinessPolicy,
+                           QoSReliabilityPolicy)
+
+    return (('history', QoSHistoryPolicy, 'History of samples'),
+            ('reliability', QoSReliabilityPolicy, 'Quality of service reliability'),
+            ('durability', QoSDurabilityPolicy, 'Quality of service durability'),
+            ('liveliness', QoSLivelinessPolicy, 'Quality of service liveliness'))
+
+
 def add_qos_arguments(parser: argparse.ArgumentParser, entity: str, default_profile: str) -> None:
     """Add ``--qos-profile`` and the ``--qos-*`` overrides for a verb that does ``entity``."""
-    from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSLivelinessPolicy,
-                           QoSPresetProfiles, QoSReliabilityPolicy)
+    from rclpy.qos import QoSPresetProfiles
 
     default = QoSPresetProfiles.get_from_short_key(default_profile)
+
+    def add_override(field: str, subject: str, default_text: str, **kwargs: Any) -> None:
+        parser.add_argument(
+            f'--qos-{field}',
+            help=f'{subject} setting to {entity} with (overrides {field} value of --qos-profile '
+                 f'option, default: {default_text})', **kwargs)
+
     parser.add_argument(
         '--qos-profile', choices=QoSPresetProfiles.short_keys(), default=default_profile,
         help=f'Quality of service preset profile to {entity} with (default: {default_profile})')
-    parser.add_argument(
-        '--qos-depth', metavar='N', type=int,
-        help=f'Queue size setting to {entity} with (overrides depth value of --qos-profile '
-             f'option, default: {default.depth})')
-    parser.add_argument(
-        '--qos-history', choices=QoSHistoryPolicy.short_keys(),
-        help=f'History of samples setting to {entity} with (overrides history value of '
-             f'--qos-profile option, default: {default.history.short_key})')
-    parser.add_argument(
-        '--qos-reliability', choices=QoSReliabilityPolicy.short_keys(),
-        help=f'Quality of service reliability setting to {entity} with (overrides '
-             "reliability value of --qos-profile option, default: the publishers' when they "
-             f'all agree, else {default.reliability.short_key})')
-    parser.add_argument(
-        '--qos-durability', choices=QoSDurabilityPolicy.short_keys(),
-        help=f'Quality of service durability setting to {entity} with (overrides durability '
-             "value of --qos-profile option, default: the publishers' when they all agree, "
-             f'else {default.durability.short_key})')
-    parser.add_argument(
-        '--qos-liveliness', choices=QoSLivelinessPolicy.short_keys(),
-        help=f'Quality of service liveliness setting to {entity} with (overrides liveliness '
-             f'value of --qos-profile option, default: {default.liveliness.short_key})')
+    add_override('depth', 'Queue size', str(default.depth), metavar='N', type=int)
+    for field, policy, subject in _policies():
+        # The subscriber adapts reliability and durability to its publishers (choose_qos).
+        adapted = ("the publishers' when they all agree, else "
+                   if field in ('reliability', 'durability') else '')
+        add_override(field, subject, adapted + getattr(default, field).short_key,
+                     choices=policy.short_keys())
     parser.add_argument(
         '--qos-liveliness-lease-duration-seconds', type=float,
         help=f'Quality of service liveliness lease duration setting to {entity} with '
@@ -47,18 +49,13 @@ def add_qos_arguments(parser: argparse.ArgumentParser, entity: str, default_prof
 def qos_profile_from_args(args: argparse.Namespace) -> Any:
     """Return the QoS profile of ``--qos-profile`` with the ``--qos-*`` overrides applied."""
     from rclpy.duration import Duration
-    from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSLivelinessPolicy,
-                           QoSPresetProfiles, QoSReliabilityPolicy)
+    from rclpy.qos import QoSDurabilityPolicy, QoSPresetProfiles
 
     profile = QoSPresetProfiles.get_from_short_key(args.qos_profile)
-    if args.qos_history:
-        profile.history = QoSHistoryPolicy.get_from_short_key(args.qos_history)
-    if args.qos_durability:
-        profile.durability = QoSDurabilityPolicy.get_from_short_key(args.qos_durability)
-    if args.qos_reliability:
-        profile.reliability = QoSReliabilityPolicy.get_from_short_key(args.qos_reliability)
-    if args.qos_liveliness:
-        profile.liveliness = QoSLivelinessPolicy.get_from_short_key(args.qos_liveliness)
+    for field, policy, _ in _policies():
+        short_key = getattr(args, f'qos_{field}')
+        if short_key:
+            setattr(profile, field, policy.get_from_short_key(short_key))
     lease_s = args.qos_liveliness_lease_duration_seconds
     if lease_s is not None and lease_s >= 0:
         profile.liveliness_lease_duration = Duration(nanoseconds=int(lease_s * 1e9))

@@ -6,7 +6,8 @@ from typing import Optional
 
 from ros2cli_compat.api.interfaces import get_service
 from ros2cli_compat.api.node import DirectNode
-from ros2cli_compat.api.options import add_stdin_argument, positive_float, values_text
+from ros2cli_compat.api.options import (add_stdin_argument, add_values_argument,
+                                        positive_float, values_text)
 from ros2cli_compat.api.set_message import fill_message_from_yaml
 
 
@@ -16,10 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'service_name', help="Name of the ROS service to call to (e.g. '/add_two_ints')")
     parser.add_argument(
         'service_type', help="Type of the ROS service (e.g. 'std_srvs/srv/Empty')")
-    parser.add_argument(
-        'values', nargs='?', default='{}',
-        help='Values to fill the service request with in YAML format (e.g. "{a: 1, b: 2}"), '
-             'otherwise the service request will be published with default values')
+    add_values_argument(parser, 'service request', '{a: 1, b: 2}')
     parser.add_argument(
         '-r', '--rate', metavar='N', type=positive_float,
         help='Repeat the call at a specific rate in Hz')

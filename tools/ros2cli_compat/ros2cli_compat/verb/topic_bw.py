@@ -5,7 +5,7 @@ from collections import deque
 import time
 from typing import Optional
 
-from ros2cli_compat.api.graph import expand_topic_name, get_msg_class
+from ros2cli_compat.api.graph import wait_for_topic
 from ros2cli_compat.api.node import add_direct_node_arguments, DirectNode
 from ros2cli_compat.api.node import spin_with_reports
 from ros2cli_compat.api.options import positive_int
@@ -61,8 +61,7 @@ def main(args: argparse.Namespace) -> None:
 
     direct = DirectNode(args)
     node = direct.node
-    topic_name = expand_topic_name(node, args.topic)
-    message_class = get_msg_class(node, args.topic, direct.discovery_deadline, blocking=True)
+    topic_name, message_class = wait_for_topic(direct, args.topic)
     if message_class is None:
         return
     meter = BandwidthMeter(args.window)

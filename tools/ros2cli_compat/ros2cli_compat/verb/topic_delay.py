@@ -5,7 +5,7 @@ from collections import deque
 import math
 from typing import Optional
 
-from ros2cli_compat.api.graph import expand_topic_name, get_msg_class
+from ros2cli_compat.api.graph import wait_for_topic
 from ros2cli_compat.api.node import DirectNode, spin_with_reports
 from ros2cli_compat.api.options import non_negative_int
 
@@ -71,8 +71,7 @@ def main(args: argparse.Namespace) -> Optional[str]:
 
     direct = DirectNode(args)
     node = direct.node
-    topic_name = expand_topic_name(node, args.topic)
-    message_class = get_msg_class(node, args.topic, direct.discovery_deadline, blocking=True)
+    topic_name, message_class = wait_for_topic(direct, args.topic)
     if message_class is None:
         return None
     if 'header' not in message_class.get_fields_and_field_types():

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import math
 from typing import Optional
 
-from ros2cli_compat.api.graph import expand_topic_name, get_msg_class
+from ros2cli_compat.api.graph import wait_for_topic
 from ros2cli_compat.api.node import add_direct_node_arguments, DirectNode
 from ros2cli_compat.api.options import compile_filter, positive_int
 
@@ -110,9 +110,7 @@ def main(args: argparse.Namespace) -> None:
     meter = RateMeter(args.window_size)
     direct = DirectNode(args)
     node = direct.node
-    topic_name = expand_topic_name(node, args.topic_name)
-    message_class = get_msg_class(
-        node, args.topic_name, direct.discovery_deadline, blocking=True)
+    topic_name, message_class = wait_for_topic(direct, args.topic_name)
     if message_class is None:
         return
     clock = Clock(clock_type=ClockType.SYSTEM_TIME) if args.use_wtime else node.get_clock()

@@ -2,22 +2,14 @@
 
 import argparse
 
-from ros2cli_compat.api.graph import get_topic_names_and_types
-from ros2cli_compat.api.node import add_node_arguments, DirectNode
+from ros2cli_compat.api.graph import (add_list_arguments, get_topic_names_and_types,
+                                      print_names_and_types)
+from ros2cli_compat.api.node import DirectNode
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 topic list``."""
-    add_node_arguments(parser)
-    parser.add_argument(
-        '-t', '--show-types', action='store_true',
-        help='Additionally show the topic type')
-    parser.add_argument(
-        '-c', '--count-topics', action='store_true',
-        help='Only display the number of topics discovered')
-    parser.add_argument(
-        '--include-hidden-topics', action='store_true',
-        help='Consider hidden topics as well')
+    add_list_arguments(parser, 'topic')
     parser.add_argument(
         '-v', '--verbose', action='store_true',
         help='List full details about each topic')
@@ -44,5 +36,4 @@ def main(args: argparse.Namespace) -> None:
         _print_endpoints(
             'Subscribed topics:', topics, node.count_subscribers, 'subscriber')
     else:
-        for name, types in topics:
-            print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+        print_names_and_types(topics, args.show_types)

@@ -7,8 +7,8 @@ from typing import Any, Optional
 from ros2cli_compat.api.graph import expand_topic_name
 from ros2cli_compat.api.interfaces import get_message
 from ros2cli_compat.api.node import add_direct_node_arguments, DirectNode
-from ros2cli_compat.api.options import (add_stdin_argument, non_negative_int, positive_float,
-                                        values_text)
+from ros2cli_compat.api.options import (add_stdin_argument, add_values_argument,
+                                        non_negative_int, positive_float, values_text)
 from ros2cli_compat.api.qos import add_qos_arguments, qos_profile_from_args
 from ros2cli_compat.api.set_message import fill_message_from_yaml
 
@@ -23,10 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('topic_name', help="Name of the ROS topic to publish to (e.g. '/chatter')")
     parser.add_argument(
         'message_type', help="Type of the ROS message (e.g. 'std_msgs/msg/String')")
-    parser.add_argument(
-        'values', nargs='?', default='{}',
-        help='Values to fill the message with in YAML format (e.g. "data: Hello World"), '
-             'otherwise the message will be published with default values')
+    add_values_argument(parser, 'message', 'data: Hello World')
     parser.add_argument(
         '-r', '--rate', metavar='N', type=positive_float, default=1.0,
         help='Publishing rate in Hz (default: 1)')
