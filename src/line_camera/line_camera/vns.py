@@ -26,6 +26,13 @@ sighting, left) until the line is back. Where a curve meets a straight at an acu
 turn exceeds about 150 degrees, the line leaves the view on the side it turns to, so turning that
 way finds it again. Off, the robot stands still once the line is lost (the line is declared
 lost: the evaluation's or the trainer's lost patience then ends the episode).
+
+On the report's generalization suite (``report --suite generalization``, 24 unseen tracks, 60
+frames of lost patience) dead bands of 10, 20 and 40 px each lap 20 tracks, all but the four
+acute joins, at a median RMSE of 33.9, 41.0 and 54.2 px (median lap 97, 90 and 95 s). At an
+acute join the line leaves the view about 13 cm before the apex; turning in place there, the
+camera (which sees 13-48 cm ahead of the wheels) passes over the new leg while it is still too
+close to see, and first finds the line the robot came along, which it then follows backwards.
 """
 
 import math
