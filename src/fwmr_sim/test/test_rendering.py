@@ -14,23 +14,11 @@ Measured: 0.6 levels, 98.7 % within 16 levels, shift 0.01 px.
 import math
 
 from fwmr_sim import robot
-from fwmr_sim.builtin_tracks import builtin_track
 from fwmr_sim.rendering import FastFloorRenderer
 from fwmr_sim.simulation import FLOOR_GREY, FwmrSimulation, SimConfig
 from line_camera.perception import measure_line, to_gray
 import numpy as np
 import pytest
-
-
-@pytest.fixture(scope='module')
-def track():
-    return builtin_track('default')
-
-
-@pytest.fixture(scope='module')
-def fast_sim(track):
-    with FwmrSimulation(track) as sim:
-        yield sim
 
 
 def rest_pose(camera, x=0.0, y=0.0, yaw=0.0):
@@ -112,7 +100,7 @@ def mean_line_shift(first, second):
     return best[1]
 
 
-def test_fast_and_tiny_renderers_give_the_same_picture(track, fast_sim):
+def test_fast_and_tiny_renderers_give_the_same_picture(track, sim):
     x, y, yaw = track.start
     left, right = corner_arc_lengths(track)
     in_curve = track.pose_at(right + 0.15)
@@ -121,9 +109,9 @@ def test_fast_and_tiny_renderers_give_the_same_picture(track, fast_sim):
              (in_curve[0], in_curve[1], in_curve[2] + 0.2)]
     with FwmrSimulation(track, SimConfig(renderer='tiny')) as tiny_sim:
         for pose in poses:
-            fast_sim.reset(pose=pose)
+            sim.reset(pose=pose)
             tiny_sim.reset(pose=pose)
-            fast_frame, tiny_frame = fast_sim.render(), tiny_sim.render()
+            fast_frame, tiny_frame = sim.render(), tiny_sim.render()
             assert fast_frame.shape == tiny_frame.shape == (360, 480, 3)
             difference = np.abs(to_gray(fast_frame).astype(int) - to_gray(tiny_frame))
             assert difference.mean() < 1.5, pose
@@ -155,13 +143,13 @@ def expected_line_error(camera, pose, offset, line_width):
 
 
 @pytest.mark.parametrize('offset', (0.0, 0.02, -0.02, 0.05, -0.05))
-def test_perception_on_rendered_frames_matches_the_camera_geometry(track, fast_sim, offset):
+def test_perception_on_rendered_frames_matches_the_camera_geometry(track, sim, offset):
     # The start lies mid-way along the longest straight, heading along it.
     x, y, yaw = track.start
-    fast_sim.reset(pose=(x - offset * math.sin(yaw), y + offset * math.cos(yaw), yaw))
-    measurement = measure_line(fast_sim.render())
+    sim.reset(pose=(x - offset * math.sin(yaw), y + offset * math.cos(yaw), yaw))
+    measurement = measure_line(sim.render())
     assert measurement.seen
-    camera = fast_sim.camera
+    camera = sim.camera
     expected = expected_line_error(camera, rest_pose(camera), offset, track.line_width)
     # Robot left of the line (offset > 0): the line is right of the image centre (> 0).
     assert np.sign(measurement.error_px) == np.sign(round(expected))
@@ -170,9 +158,9 @@ def test_perception_on_rendered_frames_matches_the_camera_geometry(track, fast_s
         assert measurement.error_px > 40.0
 
 
-def test_fast_renderer_shows_plain_floor_beyond_the_raster(fast_sim):
-    renderer = FastFloorRenderer(fast_sim.camera, fast_sim.floor)
-    frame = renderer.render(rest_pose(fast_sim.camera, 50.0, 50.0))
+def test_fast_renderer_shows_plain_floor_beyond_the_raster(sim):
+    renderer = FastFloorRenderer(sim.camera, sim.floor)
+    frame = renderer.render(rest_pose(sim.camera, 50.0, 50.0))
     assert np.all(frame == FLOOR_GREY)
     assert not measure_line(frame).seen
 
@@ -192,8 +180,8 @@ def test_floor_randomization_is_seeded_per_episode(track):
     assert measure_line(first).seen and measure_line(second).seen and measure_line(third).seen
 
 
-def test_floor_is_the_same_every_episode_by_default(fast_sim):
-    fast_sim.reset(seed=1)
-    first = fast_sim.render()
-    fast_sim.reset(seed=2)
-    assert np.array_equal(fast_sim.render(), first)
+def test_floor_is_the_same_every_episode_by_default(sim):
+    sim.reset(seed=1)
+    first = sim.render()
+    sim.reset(seed=2)
+    assert np.array_equal(sim.render(), first)

@@ -17,11 +17,11 @@ from fwmr_sim.track_yaml import save_track_yaml
 from geometry_msgs.msg import PointStamped, Twist, Vector3
 from line_follow_contract.image_conversion import image_to_rgb
 from line_follow_contract.settings import load_parameter_file, parameter_defaults
+from line_follow_contract.testing import parameter_overrides, PeerGraph
 from nav_msgs.msg import Odometry
 import pytest
 from rcl_interfaces.srv import SetParameters
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -30,12 +30,8 @@ from std_srvs.srv import Trigger
 
 STEP_QOS = QoSProfile(depth=10)
 
-
-@pytest.fixture(scope='module', autouse=True)
-def ros_context():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
+# rclpy's default context is up for the whole module (see conftest.py).
+pytestmark = pytest.mark.usefixtures('rclpy_per_module')
 
 
 def stamp_s(msg) -> float:
@@ -43,13 +39,12 @@ def stamp_s(msg) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-class Graph:
+class Graph(PeerGraph):
     """The simulator node under test plus a peer that drives it and records what it says."""
 
     def __init__(self, **parameters):
-        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
-        self.sim = FwmrSimNode(parameter_overrides=overrides)
-        self.peer = rclpy.create_node('sim_test_peer')
+        self.sim = FwmrSimNode(parameter_overrides=parameter_overrides(parameters))
+        super().__init__(self.sim, 'sim_test_peer')
         self.cmd_vel = self.peer.create_publisher(Twist, '/cmd_vel', STEP_QOS)
         self.received = {'image': [], 'info': [], 'clock': [], 'odom': [], 'truth': []}
         for key, msg_type, topic, qos in (
@@ -60,21 +55,12 @@ class Graph:
                 ('truth', PointStamped, '/ground_truth/track_error', STEP_QOS)):
             self.peer.create_subscription(msg_type, topic, self.received[key].append, qos)
         self.reset_client = self.peer.create_client(Trigger, '/fwmr_sim/reset')
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.sim)
-        self.executor.add_node(self.peer)
         self.spin_until(lambda: (self.cmd_vel.get_subscription_count() > 0
                                  and all(self.received.values())),
                         'discovery and a first frame with all its messages')
 
     def images(self):
         return self.received['image']
-
-    def spin_until(self, condition, what, timeout=10.0):
-        deadline = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < deadline, f'{what} not reached within {timeout} s'
-            self.executor.spin_once(timeout_sec=0.01)
 
     def step(self, linear_x, angular_z):
         """Send one command; return the new frame (the first with a new stamp)."""
@@ -88,9 +74,8 @@ class Graph:
         return self.images()[-1]
 
     def close(self):
-        self.executor.shutdown()
+        super().close()
         self.sim.destroy_node()
-        self.peer.destroy_node()
 
 
 @pytest.fixture

@@ -8,7 +8,6 @@ several headings.
 
 import math
 
-from fwmr_sim.builtin_tracks import builtin_track
 from fwmr_sim.simulation import FwmrSimulation, SimConfig
 from fwmr_sim.track import Track
 import numpy as np
@@ -16,17 +15,6 @@ import pytest
 
 MOTION_TOLERANCE = 0.05
 HEADINGS = tuple(math.pi * k / 4.0 for k in range(-4, 4))
-
-
-@pytest.fixture(scope='module')
-def track():
-    return builtin_track('default')
-
-
-@pytest.fixture(scope='module')
-def sim(track):
-    with FwmrSimulation(track) as simulation:
-        yield simulation
 
 
 def wrap(angle: float) -> float:

@@ -6,7 +6,6 @@ import os
 from pathlib import Path
 import subprocess
 import sys
-import time
 
 from ament_index_python.packages import get_package_share_directory
 from builtin_interfaces.msg import Time
@@ -15,13 +14,12 @@ from geometry_msgs.msg import PointStamped, Twist
 from line_error_monitor.monitor_node import (LineErrorMonitorNode, MonitorSetupError, PARAMETERS,
                                              STATUS_NAME)
 from line_follow_contract.settings import load_parameter_file, parameter_defaults
+from line_follow_contract.testing import parameter_overrides, PeerGraph
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry
 import pytest
-import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -29,39 +27,25 @@ from sensor_msgs.msg import Image
 
 STEP_QOS = QoSProfile(depth=100)
 
-
-@pytest.fixture(scope='module', autouse=True)
-def ros_context():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
+# rclpy's default context is up for the whole module (see conftest.py).
+pytestmark = pytest.mark.usefixtures('rclpy_per_module')
 
 
-class Graph:
+class Graph(PeerGraph):
     """The monitor under test plus a node that feeds it and listens to /diagnostics."""
 
     def __init__(self, **parameters):
-        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
-        self.monitor = LineErrorMonitorNode(parameter_overrides=overrides)
-        self.peer = rclpy.create_node('monitor_test_peer')
+        self.monitor = LineErrorMonitorNode(parameter_overrides=parameter_overrides(parameters))
+        super().__init__(self.monitor, 'monitor_test_peer')
         self.line_error = self.peer.create_publisher(PointStamped, '/line_error', STEP_QOS)
         self.ground_truth = self.peer.create_publisher(
             PointStamped, '/ground_truth/track_error', STEP_QOS)
         self.diagnostics = []
         self.peer.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
                                       10)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.monitor)
-        self.executor.add_node(self.peer)
         self.spin_until(lambda: (self.line_error.get_subscription_count() > 0
                                  and self.peer.count_publishers('/diagnostics') > 0),
                         'discovery')
-
-    def spin_until(self, condition, what, timeout=10.0):
-        deadline = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < deadline, f'{what} not reached within {timeout} s'
-            self.executor.spin_once(timeout_sec=0.02)
 
     def send(self, stamp_s, error_px, seen=True, ground_truth=None):
         stamp = Time(sec=int(stamp_s), nanosec=int(round((stamp_s % 1) * 1e9)))
@@ -99,8 +83,7 @@ class Graph:
 
     def close(self):
         self.stop_monitor()
-        self.executor.shutdown()
-        self.peer.destroy_node()
+        super().close()
 
 
 @pytest.fixture

@@ -80,15 +80,17 @@ def test_progress_laps_and_moving_share_from_cumulative_ground_truth():
     assert summary['laps'] == 0.0
 
 
-def test_episode_restart_keeps_totals_and_counts_progress_from_zero():
+@pytest.mark.parametrize('between, expected', [
+    # A new episode keeps the totals; its cumulative progress counts from zero again.
+    ('start_episode', {'steps': 2, 'progress_m': 12.0, 'laps': 1.0, 'mean_error_px': 30.0}),
+    ('reset', {'steps': 1, 'progress_m': 2.0, 'laps': 0.0, 'mean_error_px': 10.0})])
+def test_episode_restart_keeps_totals_and_reset_forgets_everything(between, expected):
     stats = TrackingStatistics()
-    stats.add(0.0, True, progress_m=10.0, laps=1.0)
-    stats.start_episode()
-    stats.add(0.0, True, progress_m=2.0, laps=0.0)
+    stats.add(50.0, True, progress_m=10.0, laps=1.0)
+    getattr(stats, between)()
+    stats.add(10.0, True, progress_m=2.0, laps=0.0)
     summary = stats.summary()
-    assert summary['progress_m'] == pytest.approx(12.0)
-    assert summary['laps'] == 1.0
-    assert summary['steps'] == 2
+    assert {key: summary[key] for key in expected} == pytest.approx(expected)
 
 
 def test_progress_is_reported_first():
@@ -179,16 +181,6 @@ def test_merge_takes_a_windowed_source_but_not_a_windowed_target():
     assert total.summary()['mean_error_px'] == 20.0
     with pytest.raises(ValueError, match='windowed'):
         windowed.merge(total)
-
-
-def test_reset_forgets_everything():
-    stats = TrackingStatistics()
-    stats.add(50.0, True, progress_m=3.0, laps=0.0)
-    stats.reset()
-    stats.add(10.0, True, progress_m=1.0, laps=0.0)
-    summary = stats.summary()
-    assert summary['steps'] == 1
-    assert summary['progress_m'] == pytest.approx(1.0)
 
 
 def test_memory_does_not_grow_with_steps():

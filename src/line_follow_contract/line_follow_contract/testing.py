@@ -9,6 +9,8 @@ and the fixtures (a pytest run elsewhere in the environment is left as it is):
   so parallel test runs, a user's live training and CI never cross-talk;
 * :class:`NodeProcess` starts an installed executable (:mod:`line_follow_contract.launcher`)
   with its output captured to a file;
+* :class:`PeerGraph` spins a node under test with a peer node in this process (rclpy is up for
+  the module with :func:`rclpy_per_module`);
 * :func:`clean_stale_shm` removes the Fast DDS shared-memory files that a killed process left in
   ``/dev/shm`` (the same rule as ``fastdds shm clean``: a segment whose lock nobody holds).
 """
@@ -100,6 +102,16 @@ def ros_node():
     yield node
     end_node(node)
     clean_stale_shm()
+
+
+@pytest.fixture(scope='module')
+def rclpy_per_module():
+    """Initialise rclpy's default context for a whole test module; shut it down after it."""
+    import rclpy
+
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
 
 
 @pytest.fixture
@@ -197,6 +209,44 @@ def spin_until(node, condition: Callable[[], bool], timeout: float,
         rclpy.spin_once(node, timeout_sec=0.05)
     if not condition():
         raise TimeoutError(f'{what} not met within {timeout:.1f} s')
+
+
+def parameter_overrides(parameters: dict) -> list:
+    """Return ``{name: value}`` as the rclpy Parameters of a node's ``parameter_overrides``."""
+    from rclpy.parameter import Parameter
+
+    return [Parameter(name, value=value) for name, value in parameters.items()]
+
+
+class PeerGraph:
+    """
+    A node under test and a peer node that talks to it, spun by one executor in this process.
+
+    A subclass creates its node under test, passes it here, then gives the peer its publishers
+    and subscriptions. rclpy must be initialised (:func:`rclpy_per_module`).
+    """
+
+    def __init__(self, node, peer_name: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.peer = rclpy.create_node(peer_name)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(node)
+        self.executor.add_node(self.peer)
+
+    def spin_until(self, condition: Callable[[], bool], what: str,
+                   timeout: float = 10.0) -> None:
+        """Spin both nodes until ``condition`` holds; fail the test naming ``what`` otherwise."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, f'{what} not reached within {timeout} s'
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        """Stop the executor and destroy the peer; a subclass destroys its node under test."""
+        self.executor.shutdown()
+        self.peer.destroy_node()
 
 
 if __name__ == '__main__':
