@@ -17,6 +17,11 @@ default, in each round:
   another (as in the graph);
 * ``thread`` (on request): one process, learning overlapped in a thread, no ROS.
 
+With ``--robots 1,2,4`` every graph trainer runs once per robot count, side by side in the
+round, with the same replay ratio (one update per ``train_frequency`` steps of all robots
+together): total environment steps/s, and learner updates/s (the checkpoint's update count
+over the training time after the warm-up). Per-process CPU is shown for one robot only.
+
 The figure is environment steps per second while learning, read from each run's
 ``episodes.csv`` (steps and wall time at the end of each episode), so start-up and the warm-up
 before the first update are left out. For the graphs it also prints each process's CPU time per
@@ -32,6 +37,7 @@ the run (``/proc/stat``).
     python benchmarks/throughput_benchmark.py --steps 8000
     python benchmarks/throughput_benchmark.py --set cpu_affinity=none --repeat 2
     python benchmarks/throughput_benchmark.py --trainers serial,graph-bare,thread,serial
+    python benchmarks/throughput_benchmark.py --trainers graph-bare --robots 1,2,4
 """
 
 import argparse
@@ -43,6 +49,7 @@ import tempfile
 import time
 
 from dqn_agent.calibration import choose_update_numerics
+from dqn_agent.checkpoint import load_checkpoint
 from dqn_agent.config import preset
 from dqn_agent.inprocess import parse_assignment, train_in_process
 from dqn_agent.network import QNetwork
@@ -88,6 +95,13 @@ def cpu_seconds(pids: dict) -> dict:
     return usage
 
 
+def updates_per_s(run_dir: Path, learning_starts: int) -> float:
+    """Return the learner's updates per second of training after the warm-up."""
+    learning = [row for row in episode_rows(run_dir) if row[0] >= learning_starts]
+    updates = load_checkpoint(run_dir / 'last.pt')['agent']['updates']
+    return updates / (learning[-1][1] - learning[0][1]) if len(learning) > 1 else float('nan')
+
+
 def run_graph(run_dir: Path, overrides: dict, learning_starts: int,
               with_monitor: bool) -> tuple:
     """Train through the ROS graph; return (rate tuple, {process: CPU ms per step})."""
@@ -114,7 +128,8 @@ def run_graph(run_dir: Path, overrides: dict, learning_starts: int,
     if train.wait(timeout=60) != 0:
         raise RuntimeError(f'the graph run failed:\n{train.output()}')
     cpu_ms = {}
-    if first is not None and last is not None and last[0] > first[0]:
+    if first is not None and last is not None and last[0] > first[0] and (
+            overrides.get('robots', 1) == 1):
         cpu_ms = {name: (last[1][name] - first[1].get(name, 0.0)) * 1e3 / (last[0] - first[0])
                   for name in last[1]}
     return learning_rate_of(run_dir, learning_starts), cpu_ms
@@ -160,43 +175,50 @@ IN_PROCESS = {'process': ('no ROS, learner process', 'process'),
 
 
 def run_round(work: Path, trainers: list, overrides: dict, learning_starts: int,
-              numerics: Numerics) -> list:
+              numerics: Numerics, robot_counts: list) -> list:
     """
-    Run ``trainers`` in order.
+    Run ``trainers`` in order, each graph once per robot count.
 
-    Return ``[(name, label, rate tuple, CPU ms by process, (probe ms, steal %))]``.
+    Return ``[(name, label, rate tuple, CPU ms by process, (probe ms, steal %), updates/s)]``.
     """
     one_process = {key: value for key, value in overrides.items() if key != 'learner'}
+    runs = [(name, robots) for name in trainers
+            for robots in (robot_counts if name in GRAPHS else [1])]
     results = []
-    for index, name in enumerate(trainers):
-        run_dir = work / f'{index}-{name}'
+    for index, (name, robots) in enumerate(runs):
+        run_dir = work / f'{index}-{name}-{robots}'
         probe = probe_ms(numerics)
         before = cpu_times()
         if name in GRAPHS:
             label, with_monitor = GRAPHS[name]
-            rate, cpu_ms = run_graph(run_dir, overrides, learning_starts, with_monitor)
+            label += f', {robots} robot{"s" if robots > 1 else ""}'
+            rate, cpu_ms = run_graph(run_dir, {**overrides, 'robots': robots}, learning_starts,
+                                     with_monitor)
         else:
             label, learner = IN_PROCESS[name]
             train_in_process(preset('default', **one_process, learner=learner), run_dir,
                              report=None)
             rate, cpu_ms = learning_rate_of(run_dir, learning_starts), {}
-        results.append((name, label, rate, cpu_ms, (probe, steal_percent(before, cpu_times()))))
+        results.append((name, label, rate, cpu_ms, (probe, steal_percent(before, cpu_times())),
+                        updates_per_s(run_dir, learning_starts)))
     return results
 
 
 def print_round(results: list) -> None:
     """Print a round's rates, the graphs' CPU per step and their ratio to the serial runs."""
-    for _, label, (rate, steps, seconds), _, (probe, steal) in results:
-        print(f'{label:<48} {rate:8.1f} {steps:7d} {seconds:8.1f} {probe:9.2f} {steal:7.1f}')
-    serial = [rate for name, _, (rate, _, _), _, _ in results if name == 'serial']
-    for name, _, (rate, _, _), cpu_ms, _ in results:
+    for _, label, (rate, steps, seconds), _, (probe, steal), updates in results:
+        print(f'{label:<48} {rate:8.1f} {updates:9.2f} {steps:7d} {seconds:8.1f} {probe:9.2f} '
+              f'{steal:7.1f}')
+    serial = [rate for name, _, (rate, _, _), _, _, _ in results if name == 'serial']
+    for name, label, (rate, _, _), cpu_ms, _, _ in results:
         if name not in GRAPHS:
             continue
-        print(f'  {name} CPU per step: ' + ', '.join(
-            f'{process} {ms:.2f} ms' for process, ms in sorted(cpu_ms.items()))
-            + f' (total {sum(cpu_ms.values()):.2f} ms)')
+        if cpu_ms:
+            print(f'  {name} CPU per step: ' + ', '.join(
+                f'{process} {ms:.2f} ms' for process, ms in sorted(cpu_ms.items()))
+                + f' (total {sum(cpu_ms.values()):.2f} ms)')
         if serial:
-            print(f'  {name} / serial (mean of {len(serial)} runs): '
+            print(f'  {label} / serial (mean of {len(serial)} runs): '
                   f'{rate / (sum(serial) / len(serial)):.2f}')
 
 
@@ -210,7 +232,10 @@ def main(argv=None) -> int:
                         help='comma-separated, in order: ' + ', '.join([*GRAPHS, *IN_PROCESS]))
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         help='override a DQN hyperparameter in every run')
+    parser.add_argument('--robots', default='1', metavar='N,N,...',
+                        help='robot counts each graph trainer runs with (robots sweep)')
     args = parser.parse_args(argv)
+    robot_counts = [int(count) for count in args.robots.split(',')]
     trainers = args.trainers.split(',')
     unknown = sorted(set(trainers) - set(GRAPHS) - set(IN_PROCESS))
     if unknown:
@@ -233,10 +258,10 @@ def main(argv=None) -> int:
     print(f'numerics of the {numerics.summary()}')
     for round_index in range(args.repeat):
         print(f'{"trainer (round " + str(round_index + 1) + ")":<48} {"steps/s":>8} '
-              f'{"steps":>7} {"seconds":>8} {"probe ms":>9} {"steal %":>7}')
+              f'{"updates/s":>9} {"steps":>7} {"seconds":>8} {"probe ms":>9} {"steal %":>7}')
         try:
             results = run_round(work / f'round{round_index}', trainers, overrides,
-                                args.warmup, numerics.numerics)
+                                args.warmup, numerics.numerics, robot_counts)
         except RuntimeError as error:
             print(error, file=sys.stderr)
             return 1

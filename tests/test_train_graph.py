@@ -3,7 +3,8 @@
 
 Covers training for a few hundred steps (loss changes, checkpoint and logs written), a child
 killed with SIGKILL mid-run (the run ends cleanly naming it, the checkpoint is intact, and
-``--resume`` continues from it), and Ctrl-C saving before exit.
+``--resume`` continues from it), Ctrl-C saving before exit, and a fleet of two robots that
+goes on training when one robot's simulator is killed.
 """
 
 import csv
@@ -14,8 +15,10 @@ import signal
 import time
 
 from dqn_agent.checkpoint import load_checkpoint
+from dqn_agent.policy import GreedyPolicy
 from line_follow_contract.testing import (child_processes, clean_stale_shm, NodeProcess,
                                           wait_for)
+import numpy as np
 import pytest
 
 # Small enough for a test, large enough that updates run: 64 warm-up steps, then one batch of
@@ -47,6 +50,13 @@ def episode_rows(run_dir: Path) -> list:
         return list(csv.DictReader(handle))
 
 
+def wait_for_episodes(train: NodeProcess, run_dir: Path, count: int) -> None:
+    """Wait until the run has ended ``count`` episodes; fail the test if it stops before."""
+    wait_for(lambda: len(episode_rows(run_dir)) >= count or not train.is_running(), 120,
+             what=f'{count} training episode(s)')
+    assert train.is_running(), train.output()
+
+
 @pytest.fixture(autouse=True)
 def _no_stale_shm():
     yield
@@ -76,9 +86,7 @@ def test_killed_child_ends_the_run_with_a_checkpoint_and_resume_continues(tmp_pa
     run_dir = tmp_path / 'run'
     train = start_train(run_dir, 100_000)
     try:
-        wait_for(lambda: len(episode_rows(run_dir)) >= 2 or not train.is_running(), 120,
-                 what='two training episodes')
-        assert train.is_running(), train.output()
+        wait_for_episodes(train, run_dir, 2)
         os.kill(child_processes(train.pid)[victim], signal.SIGKILL)
         code = train.wait(timeout=60)
     finally:
@@ -100,9 +108,7 @@ def test_ctrl_c_saves_before_exiting(tmp_path):
     run_dir = tmp_path / 'run'
     train = start_train(run_dir, 100_000)
     try:
-        wait_for(lambda: len(episode_rows(run_dir)) >= 1 or not train.is_running(), 120,
-                 what='a training episode')
-        assert train.is_running(), train.output()
+        wait_for_episodes(train, run_dir, 1)
         train.interrupt()
         time.sleep(0.05)
         train.interrupt()  # an impatient second Ctrl-C must not break the save
@@ -114,3 +120,45 @@ def test_ctrl_c_saves_before_exiting(tmp_path):
     assert 'stopped by SIGINT' in output
     assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] > 0
     assert not list(run_dir.glob('*.tmp*')), 'a temporary checkpoint file was left behind'
+
+
+def namespaced_child(pid: int, executable: str, namespace: str) -> int:
+    """Return the pid of the child of ``pid`` running ``executable`` in ``namespace``."""
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        for child in (task / 'children').read_text().split():
+            cmdline = Path(f'/proc/{child}/cmdline').read_bytes().split(b'\0')
+            if (len(cmdline) > 1 and Path(cmdline[1].decode()).name == executable
+                    and f'__ns:={namespace}'.encode() in cmdline):
+                return int(child)
+    raise AssertionError(f'no {executable} child in {namespace}')
+
+
+def test_a_fleet_trains_on_when_one_robots_simulator_is_killed(tmp_path):
+    run_dir = tmp_path / 'run'
+    train = start_train(run_dir, 900, '--no-monitor', robots=2, eval_interval=0)
+    try:
+        wait_for(lambda: {row['robot'] for row in episode_rows(run_dir)} == {'0', '1'}
+                 or not train.is_running(), 120, what='an episode of each robot')
+        assert train.is_running(), train.output()
+        os.kill(namespaced_child(train.pid, 'fwmr_sim', '/robot_1'), signal.SIGKILL)
+        code = train.wait(timeout=240)
+    finally:
+        train.stop()
+    output = train.output()
+    assert code == 0, output
+    left = [line for line in output.splitlines() if 'left the fleet' in line]
+    assert len(left) == 1, output
+    assert left[0].startswith("/robot_1 left the fleet: child process '/robot_1/fwmr_sim' "
+                              'ended unexpectedly (killed by SIGKILL)'), left
+    assert 'trained 900 steps; checkpoint saved' in output, output
+    rows = episode_rows(run_dir)
+    last_of_1 = max(index for index, row in enumerate(rows) if row['robot'] == '1')
+    # Its unfinished episode is cut off, not terminal; robot 0 goes on alone after it.
+    assert (rows[last_of_1]['terminated'], rows[last_of_1]['truncated']) == ('0', '0')
+    assert [row['robot'] for row in rows[last_of_1 + 1:]] and all(
+        row['robot'] == '0' for row in rows[last_of_1 + 1:])
+    assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] == 900
+    # A checkpoint of a fleet drives like any other.
+    policy = GreedyPolicy.from_checkpoint(run_dir / 'last.pt', 'cpu')
+    frame = np.zeros((policy.network.size, policy.network.size), dtype=np.uint8)
+    assert policy.command(frame) in policy.commands

@@ -48,7 +48,9 @@ class DqnAgent:
     transition, runs the update schedule and returns the next action, or None when the
     episode has ended (the caller then resets the environment and calls ``begin_episode``).
     Frames are single ``config.state_shape`` uint8 images; the agent stacks ``frame_stack``
-    of them.
+    of them. With ``config.robots`` > 1 every call names its robot (``stream``): each robot
+    has its own stack, episode and replay stream; ``observe`` and ``choose`` act for several
+    robots with one forward pass.
     Exploration follows the standard convention: a random action with probability epsilon.
     """
 
@@ -74,11 +76,9 @@ class DqnAgent:
         torch.manual_seed(config.seed)
         self.online = QNetwork(config.frame_stack, n_actions, config.state_size).to(self.device)
         self.online.set_numerics(self.numerics['acting'].numerics)
-        self.replay = ReplayBuffer(config.replay_capacity, frame_shape=config.state_shape,
-                                   frame_stack=config.frame_stack, n_step=config.n_step,
-                                   gamma=config.gamma, seed=(config.seed, 1))
+        self.replay = ReplayBuffer.for_config(config)
         self._rng = np.random.default_rng([config.seed, 0])
-        self._frames = FrameStack(config.frame_stack)
+        self._frames = [FrameStack(config.frame_stack) for _ in range(config.robots)]
         mirror = (np.asarray(mirror_map, dtype=np.int64)
                   if config.mirror_augmentation else None)
         placed = start_schedule(config, self.online, self.replay, mirror, self.device,
@@ -90,7 +90,7 @@ class DqnAgent:
         self._initial_cpus = placed.initial_cpus
         self.steps = 0
         self.episodes = 0
-        self._last_action: int | None = None
+        self._last_action: list[int | None] = [None] * config.robots
 
     @property
     def epsilon(self) -> float:
@@ -109,30 +109,60 @@ class DqnAgent:
 
     def act(self, state: np.ndarray, greedy: bool = False) -> int:
         """Return an action for a uint8 stack of ``frame_stack`` frames, epsilon-greedy or not."""
-        if not greedy and self._rng.random() < self.epsilon:
-            return int(self._rng.integers(self.n_actions))
-        return int(self.q_values(state).argmax())
+        return self.act_many([state], greedy)[0]
+
+    def act_many(self, states: list[np.ndarray], greedy: bool = False) -> list[int]:
+        """Return an action for each stack: exploration drawn in order, one forward pass."""
+        actions: list[int | None] = [None] * len(states)
+        for index in range(len(states)):
+            if not greedy and self._rng.random() < self.epsilon:
+                actions[index] = int(self._rng.integers(self.n_actions))
+        chosen = [index for index, action in enumerate(actions) if action is None]
+        if chosen:
+            values = self.q_values(np.stack([states[index] for index in chosen]))
+            for index, row in zip(chosen, values):
+                actions[index] = int(row.argmax())
+        return actions
 
     def q_values(self, state: np.ndarray) -> np.ndarray:
-        """Return the acting network's Q-values of one stacked state."""
-        tensor = torch.from_numpy(np.ascontiguousarray(state))[None].to(self.device)
+        """Return the acting network's Q-values of one stacked state, or of a batch of them."""
+        tensor = torch.from_numpy(np.ascontiguousarray(state))
+        single = tensor.dim() == 3
+        tensor = (tensor[None] if single else tensor).to(self.device)
         with self._acting_lock, torch.no_grad(), self.online.numerics.autocast(self.device):
-            return self.online(tensor)[0].float().cpu().numpy()
+            values = self.online(tensor).float().cpu().numpy()
+        return values[0] if single else values
 
-    def begin_episode(self, frame: np.ndarray) -> int:
+    def begin_episode(self, frame: np.ndarray, stream: int = 0) -> int:
         """Start an episode with its first frame; return the first action."""
-        with self._replay_lock:
-            self.replay.start_episode(frame)
-        self._last_action = self.act(self._frames.reset(frame))
-        return self._last_action
+        return self.choose([stream], [self.observe(frame, stream=stream)])[0]
 
     def step(self, frame: np.ndarray, reward: float, terminated: bool,
-             truncated: bool) -> int | None:
+             truncated: bool, stream: int = 0) -> int | None:
         """Store the last transition, learn when due; return the next action or None at the end."""
-        if self._last_action is None:
+        stack = self.observe(frame, (reward, terminated, truncated), stream)
+        return None if stack is None else self.choose([stream], [stack])[0]
+
+    def observe(self, frame: np.ndarray, outcome: tuple[float, bool, bool] | None = None,
+                stream: int = 0) -> np.ndarray | None:
+        """
+        Take a robot's frame; return its stack to act on, or None when its episode ended.
+
+        ``outcome`` None begins an episode with ``frame``; else it is the ``(reward,
+        terminated, truncated)`` of the robot's last action, whose transition is stored (and
+        an update requested when one is due). ``choose`` then acts on the stacks.
+        """
+        frames = self._frames[stream]
+        if outcome is None:
+            with self._replay_lock:
+                self.replay.start_episode(frame, stream)
+            return frames.reset(frame)
+        reward, terminated, truncated = outcome
+        if self._last_action[stream] is None:
             raise RuntimeError('DqnAgent.step without an episode: call begin_episode first')
         with self._replay_lock:
-            self.replay.append(self._last_action, reward, frame, terminated, truncated)
+            self.replay.append(self._last_action[stream], reward, frame, terminated, truncated,
+                               stream)
         self.steps += 1
         if (self.steps >= self.config.learning_starts
                 and self.steps % self.config.train_frequency == 0
@@ -140,18 +170,24 @@ class DqnAgent:
             self._schedule.request()
         if terminated or truncated:
             self.episodes += 1
-            self._last_action = None
+            self._last_action[stream] = None
             return None
-        self._last_action = self.act(self._frames.push(frame))
-        return self._last_action
+        return frames.push(frame)
 
-    def abandon_episode(self) -> None:
-        """End the current episode without a last transition (e.g. the simulator stalled)."""
+    def choose(self, streams: list[int], stacks: list[np.ndarray]) -> list[int]:
+        """Act for each robot on its stack from ``observe`` (one forward pass for all)."""
+        actions = self.act_many(stacks)
+        for stream, action in zip(streams, actions):
+            self._last_action[stream] = action
+        return actions
+
+    def abandon_episode(self, stream: int = 0) -> None:
+        """End the robot's episode without a last transition (e.g. the simulator stalled)."""
         with self._replay_lock:
-            self.replay.abandon_episode()
-        if self._last_action is not None:
+            self.replay.abandon_episode(stream)
+        if self._last_action[stream] is not None:
             self.episodes += 1
-        self._last_action = None
+        self._last_action[stream] = None
 
     def update(self) -> None:
         """Run one update now (outside the schedule), e.g. for tests or extra learning."""
@@ -194,7 +230,7 @@ class DqnAgent:
         if 'replay' in state:
             with self._replay_lock:
                 self.replay.load_state_dict(state['replay'])
-        self._last_action = None
+        self._last_action = [None] * self.config.robots
 
     def close(self) -> None:
         """Stop the learner thread or process (if any); this process gets its CPUs back."""

@@ -105,6 +105,8 @@ class DqnDriveNode(LockstepController):
                                f'their logs: {log_dir}')
 
     def _on_child_exit(self, child, code: int) -> None:
+        if self.child_failure:
+            return  # the first child to end is the cause; the stop is on its way
         self.child_failure = (f"child process '{child.spec.name}' ended unexpectedly "
                               f'({describe_exit(code)}); its log: {child.log_path}')
         self.get_logger().error(self.child_failure)

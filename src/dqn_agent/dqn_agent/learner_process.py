@@ -58,9 +58,7 @@ def _learner_process_main(config: DqnConfig, n_actions: int, acting_parameters: 
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     device = torch.device(device)
-    replay = ReplayBuffer(config.replay_capacity, frame_shape=config.state_shape,
-                          frame_stack=config.frame_stack, n_step=config.n_step,
-                          gamma=config.gamma, seed=(config.seed, 1), shared=replay_arrays)
+    replay = ReplayBuffer.for_config(config, shared=replay_arrays)
     net = QNetwork(config.frame_stack, n_actions, config.state_size).to(device)
     with torch.no_grad():
         for parameter, acting in zip(net.parameters(), acting_parameters):

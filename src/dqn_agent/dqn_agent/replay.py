@@ -10,6 +10,11 @@ while acting, so a stack never mixes two episodes.
 n-step returns are computed at sample time and cut at episode ends: after a *terminated*
 transition nothing is bootstrapped; after a *truncated* one the target bootstraps from the
 observation where the episode was cut, as if it had gone on.
+
+Transitions of several robots (``streams``) go into one memory, each robot's into a stream of
+its own: the ring is split into ``streams`` equal parts with a cursor each (SB3 keeps one
+column per environment), so a stack or an n-step window, which follow consecutive slots, never
+reaches into another robot's frames. Sampling is uniform over every stored transition.
 """
 
 from collections import deque
@@ -74,17 +79,21 @@ class ReplayBuffer:
 
     Use ``start_episode(first_frame)`` once per episode, then ``append(action, reward,
     next_frame, terminated, truncated)`` per step; after an append that ends the episode the
-    next call must be ``start_episode``.
+    next call must be ``start_episode``. With ``streams`` > 1 each call names its robot's
+    ``stream``; each stream holds ``capacity // streams`` frames.
     """
 
     def __init__(self, capacity: int, frame_shape: tuple[int, int] = (STATE_SIZE, STATE_SIZE),
                  frame_stack: int = 1, n_step: int = 1, gamma: float = 0.99,
                  seed: int | Sequence[int] = 0,
-                 shared: dict[str, torch.Tensor] | None = None) -> None:
-        if capacity < frame_stack + n_step + 1:
-            raise ValueError(f'replay capacity {capacity} is too small for frame_stack '
-                             f'{frame_stack} and n_step {n_step}')
-        self.capacity = capacity
+                 shared: dict[str, torch.Tensor] | None = None, streams: int = 1) -> None:
+        if streams < 1 or capacity // streams < frame_stack + n_step + 1:
+            raise ValueError(f'replay capacity {capacity} is too small for {streams} '
+                             f'stream(s) of frame_stack {frame_stack} and n_step {n_step}')
+        self.streams = streams
+        # Each stream's part of the ring: slots [stream * part, (stream + 1) * part).
+        self.part = capacity // streams
+        self.capacity = self.part * streams
         self.frame_shape = tuple(frame_shape)
         self.frame_stack = frame_stack
         self.n_step = n_step
@@ -96,9 +105,9 @@ class ReplayBuffer:
         self._truncated = np.zeros(capacity, dtype=bool)
         self._has_action = np.zeros(capacity, dtype=bool)
         self._episode_step = np.zeros(capacity, dtype=np.int64)
-        # The absolute index of the next slot (slot = index % capacity), in an array so that
-        # a view in another process sees it move.
-        self._cursor = np.zeros(1, dtype=np.int64)
+        # Per stream, the absolute index of its next slot (slot = stream * part + index %
+        # part), in an array so that a view in another process sees it move.
+        self._cursor = np.zeros(streams, dtype=np.int64)
         self._shared = shared
         if shared is not None:
             for name in _RING_FIELDS:
@@ -107,16 +116,23 @@ class ReplayBuffer:
                     raise ValueError(f'shared replay field {name} has shape {array.shape}, '
                                      f'expected {getattr(self, name).shape}')
                 setattr(self, name, array)
-        self._episode_open = False
+        self._episode_open = [False] * streams
         self._rng = np.random.default_rng(seed)
 
-    @property
-    def _written(self) -> int:
-        return int(self._cursor[0])
+    @classmethod
+    def for_config(cls, config, shared: dict[str, torch.Tensor] | None = None) -> 'ReplayBuffer':
+        """Return the replay memory of a ``DqnConfig``: one stream per robot."""
+        return cls(config.replay_capacity, frame_shape=config.state_shape,
+                   frame_stack=config.frame_stack, n_step=config.n_step, gamma=config.gamma,
+                   seed=(config.seed, 1), shared=shared, streams=config.robots)
 
-    @_written.setter
-    def _written(self, value: int) -> None:
-        self._cursor[0] = value
+    def _held(self) -> np.ndarray:
+        """Return the frames each stream holds."""
+        return np.minimum(self._cursor, self.part)
+
+    def _slot(self, stream: int | np.ndarray, index: int | np.ndarray) -> int | np.ndarray:
+        """Return the ring slot of a stream's absolute frame index."""
+        return stream * self.part + index % self.part
 
     @property
     def nbytes(self) -> int:
@@ -143,53 +159,54 @@ class ReplayBuffer:
 
     def __len__(self) -> int:
         """Return the number of frames held."""
-        return min(self._written, self.capacity)
+        return int(self._held().sum())
 
     @property
     def transitions(self) -> int:
         """Count the stored transitions: frames that have an action."""
-        return int(self._has_action[:len(self)].sum())
+        return int(self._has_action.sum())
 
-    def start_episode(self, frame: np.ndarray) -> None:
-        """Store the first observation of a new episode."""
-        self._write_frame(frame, episode_step=0)
-        self._episode_open = True
+    def start_episode(self, frame: np.ndarray, stream: int = 0) -> None:
+        """Store the first observation of a new episode of ``stream``."""
+        self._write_frame(frame, 0, stream)
+        self._episode_open[stream] = True
 
     def append(self, action: int, reward: float, next_frame: np.ndarray,
-               terminated: bool, truncated: bool) -> None:
-        """Record the action taken from the newest frame, its reward and the next frame."""
-        if not self._episode_open:
+               terminated: bool, truncated: bool, stream: int = 0) -> None:
+        """Record the action taken from the stream's newest frame, its reward and next frame."""
+        if not self._episode_open[stream]:
             raise RuntimeError('ReplayBuffer.append without an open episode (start_episode)')
-        slot = (self._written - 1) % self.capacity
+        slot = self._slot(stream, int(self._cursor[stream]) - 1)
         self._actions[slot] = action
         self._rewards[slot] = reward
         self._terminated[slot] = terminated
         self._truncated[slot] = truncated
         self._has_action[slot] = True
-        self._write_frame(next_frame, episode_step=self._episode_step[slot] + 1)
-        self._episode_open = not (terminated or truncated)
+        self._write_frame(next_frame, self._episode_step[slot] + 1, stream)
+        self._episode_open[stream] = not (terminated or truncated)
 
-    def abandon_episode(self) -> None:
+    def abandon_episode(self, stream: int = 0) -> None:
         """
-        Close the open episode without a final transition (the run was cut off).
+        Close the stream's open episode without a final transition (the run was cut off).
 
         Its last frame keeps no action, so the n-step windows that would need it are never
         sampled.
         """
-        self._episode_open = False
+        self._episode_open[stream] = False
 
-    def _write_frame(self, frame: np.ndarray, episode_step: int) -> None:
+    def _write_frame(self, frame: np.ndarray, episode_step: int, stream: int) -> None:
         frame = np.asarray(frame)
         if frame.shape != self.frame_shape or frame.dtype != np.uint8:
             raise ValueError(f'replay frames must be uint8 {self.frame_shape}, got '
                              f'{frame.dtype} {frame.shape}')
-        slot = self._written % self.capacity
+        index = int(self._cursor[stream])
+        slot = self._slot(stream, index)
         self._frames[slot] = frame
         self._has_action[slot] = False
         self._terminated[slot] = False
         self._truncated[slot] = False
         self._episode_step[slot] = episode_step
-        self._written += 1
+        self._cursor[stream] = index + 1
 
     def can_sample(self, batch_size: int) -> bool:
         """Return True once at least ``batch_size`` complete transitions are stored."""
@@ -200,27 +217,32 @@ class ReplayBuffer:
         if not self.can_sample(batch_size):
             raise RuntimeError(f'only {self.transitions} transitions stored, need '
                                f'{batch_size + self.n_step}')
-        oldest = self._written - len(self)
+        held = self._held()
+        # A position among every stored frame, then the stream and index that hold it.
+        firsts = np.cumsum(held) - held
         chosen: list[np.ndarray] = []
         missing = batch_size
         while missing > 0:
-            candidates = self._rng.integers(oldest, self._written, size=2 * missing)
-            valid = self._valid(candidates, oldest)
-            picked = candidates[valid][:missing]
-            chosen.append(picked)
-            missing -= len(picked)
-        return self._gather(np.concatenate(chosen))
+            positions = self._rng.integers(0, int(held.sum()), size=2 * missing)
+            streams = np.searchsorted(firsts, positions, side='right') - 1
+            starts = self._cursor[streams] - held[streams] + positions - firsts[streams]
+            valid = self._valid(streams, starts)
+            chosen.append(np.stack([streams, starts])[:, valid][:, :missing])
+            missing -= chosen[-1].shape[1]
+        streams, starts = np.concatenate(chosen, axis=1)
+        return self._gather(streams, starts)
 
-    def _valid(self, starts: np.ndarray, oldest: int) -> np.ndarray:
+    def _valid(self, streams: np.ndarray, starts: np.ndarray) -> np.ndarray:
         """Transitions whose stack is still stored and whose n steps are all recorded."""
-        slots = starts % self.capacity
+        slots = self._slot(streams, starts)
         stack_reach = np.minimum(self.frame_stack - 1, self._episode_step[slots])
+        oldest = self._cursor[streams] - self._held()[streams]
         valid = self._has_action[slots] & (starts - stack_reach >= oldest)
-        _, _, _, complete = self._n_step(starts)
+        _, _, _, complete = self._n_step(streams, starts)
         return valid & complete
 
-    def _n_step(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                   np.ndarray]:
+    def _n_step(self, streams: np.ndarray, starts: np.ndarray) -> tuple[
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Return (returns, discounts, steps taken, complete) of n-step windows from starts."""
         returns = np.zeros(len(starts), dtype=np.float64)
         discount = np.ones(len(starts), dtype=np.float64)
@@ -228,10 +250,11 @@ class ReplayBuffer:
         running = np.ones(len(starts), dtype=bool)
         complete = np.ones(len(starts), dtype=bool)
         ended_terminal = np.zeros(len(starts), dtype=bool)
+        written = self._cursor[streams]
         for offset in range(self.n_step):
             index = starts + offset
-            slot = index % self.capacity
-            recorded = (index < self._written) & self._has_action[slot]
+            slot = self._slot(streams, index)
+            recorded = (index < written) & self._has_action[slot]
             complete &= ~running | recorded
             running &= recorded
             returns += np.where(running, discount * self._rewards[slot], 0.0)
@@ -242,35 +265,41 @@ class ReplayBuffer:
         discount = np.where(ended_terminal, 0.0, discount)
         return returns, discount, steps, complete
 
-    def _stacks(self, ends: np.ndarray) -> np.ndarray:
+    def _stacks(self, streams: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """Gather ``(B, frame_stack, H, W)`` stacks whose newest frames are at ``ends``."""
-        reach = self._episode_step[ends % self.capacity]
+        reach = self._episode_step[self._slot(streams, ends)]
         depth = self.frame_stack
         offsets = np.arange(depth - 1, -1, -1)
         sources = ends[:, None] - np.minimum(offsets[None, :], reach[:, None])
-        return self._frames[sources % self.capacity]
+        return self._frames[self._slot(streams[:, None], sources)]
 
-    def _gather(self, starts: np.ndarray) -> Batch:
-        returns, discounts, steps, _ = self._n_step(starts)
+    def _gather(self, streams: np.ndarray, starts: np.ndarray) -> Batch:
+        returns, discounts, steps, _ = self._n_step(streams, starts)
         return Batch(
-            states=self._stacks(starts),
-            actions=self._actions[starts % self.capacity].copy(),
+            states=self._stacks(streams, starts),
+            actions=self._actions[self._slot(streams, starts)].copy(),
             returns=returns.astype(np.float32),
-            next_states=self._stacks(starts + steps),
+            next_states=self._stacks(streams, starts + steps),
             discounts=discounts.astype(np.float32),
         )
 
+    def _order(self, cursors: np.ndarray) -> np.ndarray:
+        """Return the slots of the held frames, stream by stream, oldest first."""
+        held = np.minimum(cursors, self.part)
+        return np.concatenate([self._slot(stream, np.arange(cursor - count, cursor))
+                               for stream, (cursor, count) in enumerate(zip(cursors, held))])
+
     def state_dict(self) -> dict:
         """Return the whole memory as tensors and plain values (torch.load weights_only safe)."""
-        held = len(self)
-        order = (np.arange(self._written - held, self._written) % self.capacity)
+        order = self._order(self._cursor)
         return {
             'capacity': self.capacity,
             'frame_shape': list(self.frame_shape),
             'frame_stack': self.frame_stack,
             'n_step': self.n_step,
-            'written': self._written,
-            'episode_open': self._episode_open,
+            'streams': self.streams,
+            'written': int(self._cursor.sum()),
+            'cursors': [int(cursor) for cursor in self._cursor],
             'frames': torch.from_numpy(self._frames[order]),
             'actions': torch.from_numpy(self._actions[order]),
             'rewards': torch.from_numpy(self._rewards[order]),
@@ -282,15 +311,15 @@ class ReplayBuffer:
         }
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore a memory saved by ``state_dict`` (same capacity, frame shape and stack)."""
-        expected = (self.capacity, list(self.frame_shape))
-        found = (state['capacity'], list(state['frame_shape']))
+        """Restore a memory saved by ``state_dict`` (same capacity, streams, frame shape)."""
+        expected = (self.capacity, self.streams, list(self.frame_shape))
+        found = (state['capacity'], state.get('streams', 1), list(state['frame_shape']))
         if found != expected:
-            raise ValueError(f'replay memory of capacity/frame shape {found} does not fit '
-                             f'{expected}')
-        written = int(state['written'])
-        held = min(written, self.capacity)
-        order = np.arange(written - held, written) % self.capacity
+            raise ValueError(f'replay memory of capacity/streams/frame shape {found} does not '
+                             f'fit {expected}')
+        cursors = np.asarray(state.get('cursors', [state['written']]), dtype=np.int64)
+        order = self._order(cursors)
+        held = len(order)
         for name, array in (('frames', self._frames), ('actions', self._actions),
                             ('rewards', self._rewards), ('terminated', self._terminated),
                             ('truncated', self._truncated), ('has_action', self._has_action),
@@ -300,7 +329,7 @@ class ReplayBuffer:
                 raise ValueError(f'replay memory field {name} holds {len(values)} rows, '
                                  f'expected {held}')
             array[order] = values
-        self._written = written
+        self._cursor[...] = cursors
         # Whatever episode was open when saving is over: training resumes with a new one.
-        self._episode_open = False
+        self._episode_open = [False] * self.streams
         self._rng.bit_generator.state = state['rng']

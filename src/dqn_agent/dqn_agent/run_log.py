@@ -1,7 +1,8 @@
 """
 The logs of a training run: ``episodes.csv``, ``eval.csv`` and TensorBoard scalars.
 
-``episodes.csv`` columns: ``episode`` (0-based), ``total_steps`` (after the episode),
+``episodes.csv`` columns: ``episode`` (0-based), ``robot`` (which robot drove it, 0 with one),
+``total_steps`` (after the episode),
 ``n_step`` (the episode's length in steps: the paper's "n_step", not the n of n-step
 returns), ``reward`` (sum), ``average_reward`` (mean of the last 100 episodes' reward, the
 paper's Figure 9), ``forward_share`` (share of actions that drive forward), ``progress_m`` and
@@ -24,25 +25,30 @@ from line_follow_contract.csv_cells import csv_cell
 
 from .held_out import EVAL_CSV_COLUMNS, EvaluationRound
 
-CSV_COLUMNS = ('episode', 'total_steps', 'n_step', 'reward', 'average_reward', 'forward_share',
+CSV_COLUMNS = ('episode', 'robot', 'total_steps', 'n_step', 'reward', 'average_reward', 'forward_share',
                'progress_m', 'laps', 'terminated', 'truncated', 'epsilon', 'loss', 'wall_time_s')
 EPISODES_CSV = 'episodes.csv'
 EVAL_CSV = 'eval.csv'
 # Columns of an episode row that also go to TensorBoard (as episode/<name>).
 EPISODE_SCALARS = ('reward', 'average_reward', 'n_step', 'forward_share', 'progress_m', 'laps',
                    'epsilon', 'loss')
+# Those that also go to TensorBoard per robot (as robot_<i>/<name>) when there are several.
+ROBOT_SCALARS = ('reward', 'n_step', 'forward_share', 'progress_m', 'laps')
 
 
 class RunLog:
     """Append episode and evaluation rows to a run directory's CSV files and TensorBoard."""
 
     def __init__(self, run_dir: Path, episodes: int, evaluations: int | None,
-                 tensorboard: bool = True, purge_step: int | None = None) -> None:
+                 tensorboard: bool = True, purge_step: int | None = None,
+                 robots: int = 1) -> None:
         """
         Open the logs of a run that has ``episodes`` episodes and ``evaluations`` evaluations.
 
-        ``evaluations`` None: the run has no held-out evaluation (no ``eval.csv``).
+        ``evaluations`` None: the run has no held-out evaluation (no ``eval.csv``); with
+        ``robots`` > 1 TensorBoard also gets each robot's episode figures.
         """
+        self._robots = robots
         self._episodes_path = run_dir / EPISODES_CSV
         self._eval_path = run_dir / EVAL_CSV
         _keep_rows(self._episodes_path, CSV_COLUMNS, lambda row: int(row['episode']) < episodes)
@@ -62,6 +68,8 @@ class RunLog:
         for name in EPISODE_SCALARS:
             if math.isfinite(row[name]):
                 self._writer.add_scalar(f'episode/{name}', row[name], step)
+                if self._robots > 1 and name in ROBOT_SCALARS:
+                    self._writer.add_scalar(f'robot_{row["robot"]}/{name}', row[name], step)
         if math.isfinite(mean_q):
             self._writer.add_scalar('train/mean_q', mean_q, step)
         self._writer.add_scalar('train/steps_per_s', steps_per_s, step)

@@ -20,10 +20,11 @@ __all__ = ['ChildError', 'ChildProcess', 'ChildSpec', 'describe_exit', 'GraphSup
 
 class GraphSupervisor:
     """
-    Start a set of children and report the first one that ends on its own.
+    Start a set of children and report each one that ends on its own.
 
-    ``on_child_exit(child, code)`` is called once, from the watcher thread, for the first child
-    that exits while the supervisor is running; the caller decides what to do (save, stop).
+    ``on_child_exit(child, code)`` is called once per child, from the watcher thread, for each
+    child that exits while the supervisor is running (``failed``: the first); the caller
+    decides what to do (save, stop, or go on without it: a robot leaving its fleet).
     """
 
     def __init__(self, specs: Sequence[ChildSpec], log_dir: Path,
@@ -46,13 +47,14 @@ class GraphSupervisor:
         self._watcher.start()
 
     def _watch(self, on_child_exit: Callable[[ChildProcess, int], None]) -> None:
-        while not self._stopping.wait(0.2):
-            for child in self.children:
+        running = list(self.children)
+        while running and not self._stopping.wait(0.2):
+            for child in list(running):
                 code = child.exit_code()
                 if code is not None and not self._stopping.is_set():
-                    self.failed = (child, code)
+                    running.remove(child)
+                    self.failed = self.failed or (child, code)
                     on_child_exit(child, code)
-                    return
 
     def stop(self, timeout: float = 10.0) -> None:
         """Stop every child, last started first."""

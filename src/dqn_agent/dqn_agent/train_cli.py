@@ -4,8 +4,10 @@
 With no arguments it starts the graph it needs as child processes (``fwmr_sim`` in lockstep,
 ``line_camera``, ``line_error_monitor``), on the user's ``ROS_DOMAIN_ID`` and localhost-only
 discovery unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise, then trains the DQN online
-through that graph (``dqn_agent.train_node``). ``--attach`` trains against a graph that is
-already running instead.
+through that graph (``dqn_agent.train_node``). With ``-p robots:=N`` it starts N such actor
+graphs under ``/robot_0`` .. ``/robot_{N-1}`` and trains one learner on all of them
+(``dqn_agent.fleet``). ``--attach`` trains against graphs that are already running instead
+(the root one, the ``robots`` ones, or the namespaces it lists: robots on other hosts).
 
 Nothing is lost: checkpoints are written atomically every ``checkpoint_interval`` steps, on
 Ctrl-C (SIGINT/SIGTERM), on SIGHUP (exit code 129), when a child process or the learner process
@@ -28,12 +30,13 @@ from rclpy.signals import SignalHandlerOptions
 
 from .checkpoint import CheckpointError
 from .config import ConfigError, DqnConfig, preset, PRESETS
+from .fleet import Fleet
 from .learner_process import SUPERVISED_SIGNALS
 from .progress_bar import ProgressBar
 from .run_dir import choose_run_dir, load_run_config, TrainingError
 from .schedules import LearnerError
 from .supervisor import ChildError, describe_exit, GraphSupervisor
-from .train_graph import graph_children
+from .train_graph import graph_children, robot_namespaces
 from .train_node import DqnTrainNode, PARAMETERS
 from .training import TrainingSession
 
@@ -57,8 +60,11 @@ def _parse_arguments(argv) -> argparse.Namespace:
                         help="'paper' reproduces the paper exactly; 'default' is the corrected "
                              'setup (progress reward, lost-line search, Double DQN, Huber, '
                              '3-step returns, random starts, both directions)')
-    parser.add_argument('--attach', action='store_true',
-                        help='train against a graph that is already running (start no children)')
+    parser.add_argument('--attach', nargs='*', metavar='NAMESPACE',
+                        help='train against actor graphs that are already running, here or on '
+                             'other hosts (start no children): those of the namespaces listed '
+                             '(/robot_3 /robot_4: robots = their number), or without a list '
+                             'the root graph (robots 1) or /robot_0 .. /robot_{robots-1}')
     parser.add_argument('--record', action='store_true',
                         help='record the graph to <run-dir>/recording.mcap (monitor option)')
     parser.add_argument('--no-monitor', action='store_true',
@@ -72,19 +78,28 @@ def _parse_arguments(argv) -> argparse.Namespace:
     return options
 
 
-def _wait_and_train(node: DqnTrainNode, executor, bar: ProgressBar, stop_signal: list) -> None:
-    """Wait for the graph, then train until done or stopped (a callback's error propagates)."""
+def _wait_and_train(node: DqnTrainNode, fleet: Fleet, executor, bar: ProgressBar,
+                    stop_signal: list) -> None:
+    """Wait for the graphs, then train until done or stopped (a callback's error propagates)."""
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
-    while not node.graph_ready and node.stop_reason is None and not stop_signal:
+    waiting = list(fleet.members)
+    while waiting and fleet.stop_reason is None and not stop_signal:
+        waiting = [member for member in waiting if not member.graph_ready]
         if time.monotonic() > deadline:
-            node.stop(f'no frame from the graph within {STARTUP_TIMEOUT_S:.0f} s (are '
-                      'fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
+            where = ', '.join(member.label for member in waiting)
+            fleet.stop(f'no frame from the graph of {where} within {STARTUP_TIMEOUT_S:.0f} s '
+                       '(are fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
         executor.spin_once(timeout_sec=0.1)
-    if node.stop_reason is None and not stop_signal:
-        node.create_timer(node.settings.progress_period, lambda: bar.show(node.session))
-        node.begin_episode()
-    while rclpy.ok() and node.stop_reason is None and not stop_signal:
-        executor.spin_once(timeout_sec=0.1)
+    if fleet.stop_reason is None and not stop_signal:
+        node.create_timer(node.settings.progress_period, lambda: bar.show(fleet.session))
+        for member in fleet.members:
+            member.begin_episode()
+    while rclpy.ok() and fleet.stop_reason is None and not stop_signal:
+        executor.spin_once(timeout_sec=fleet.wait_timeout(0.1))
+        fleet.handle_departures()
+        fleet.decide_when_due()
+        for notice in fleet.take_notices():
+            bar.message(notice)
 
 
 def _failure(error: Exception, log_dir: Path) -> str:
@@ -112,8 +127,19 @@ def _signal_stop(signum: int) -> tuple:
 def _child_failure(child, code: int) -> str:
     """Return one line on a child that ended: how, why (its last line), where its log is."""
     why = child.last_line() if code > 0 else ''
-    return (f"child process '{child.spec.name}' ended unexpectedly ({describe_exit(code)}"
+    return (f"child process '{child.spec.label}' ended unexpectedly ({describe_exit(code)}"
             f"{': ' + why if why else ''}); its log: {child.log_path}")
+
+
+def _fleet(node: DqnTrainNode, session: TrainingSession, namespaces: list,
+           preset_name: str) -> Fleet:
+    """Return the fleet of robots: ``node`` itself for the root graph, else one node each."""
+    fleet = Fleet(session, node.settings.min_robots)
+    if namespaces == ['']:
+        fleet.join(node)
+    for robot, namespace in enumerate(namespaces if namespaces != [''] else []):
+        fleet.join(DqnTrainNode(config_preset=preset_name, robot=robot, namespace=namespace))
+    return fleet
 
 
 def main(args=None) -> int:
@@ -135,7 +161,7 @@ def main(args=None) -> int:
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     for signum in SUPERVISED_SIGNALS:
         signal.signal(signum, on_signal)
-    node = supervisor = session = None
+    node = supervisor = session = fleet = None
     bar = ProgressBar(enabled=not options.no_progress)
     try:
         run_dir = choose_run_dir(options.run_dir, options.resume)
@@ -146,58 +172,71 @@ def main(args=None) -> int:
             # A resumed run keeps its own settings; only an explicit total_steps extends it.
             config = DqnConfig.from_values(
                 {'total_steps': node.config.total_steps}, base=config)
+        if options.attach:
+            config = DqnConfig.from_values({'robots': len(options.attach)}, base=config)
+        namespaces = options.attach or robot_namespaces(config.robots)
         import torch
 
         torch.set_num_threads(config.torch_threads)
         session = TrainingSession(config, run_dir, resume=resume)
-        node.session = session
         state = f'resumed at step {session.steps}' if resume else 'new run'
         bar.message(f'run directory: {run_dir} ({state}); '
                     f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
         for choice in session.agent.numerics.values():
             bar.message(f'numerics of the {choice.summary()}')
-        if not options.attach:
+        fleet = _fleet(node, session, namespaces, options.preset)
+        if options.attach is None:
             children = graph_children(config, run_dir, options.record, not options.no_monitor)
             supervisor = GraphSupervisor(children, run_dir / 'logs')
-            supervisor.start(lambda child, code: node.stop(_child_failure(child, code), 1))
+            members = {member.label: member for member in fleet.members}
+            supervisor.start(lambda child, code: fleet.leave(
+                members.get(child.spec.namespace, node), _child_failure(child, code)))
         executor = make_executor()
         executor.add_node(node)
+        for member in fleet.members:
+            if member is not node:
+                executor.add_node(member)
         first_step = session.steps
         try:
-            _wait_and_train(node, executor, bar, stop_signal)
+            _wait_and_train(node, fleet, executor, bar, stop_signal)
         except Exception as error:  # noqa: B902 - whatever a callback raised, save the work
-            node.stop(_failure(error, run_dir / 'logs'), 1)
+            fleet.stop(_failure(error, run_dir / 'logs'), 1)
         if stop_signal:
-            node.stop(*_signal_stop(stop_signal[0]))
+            fleet.stop(*_signal_stop(stop_signal[0]))
         if session.steps == first_step:
             # A new run that failed at its start leaves no step-0 checkpoint in the way of
             # running the same command again.
-            bar.message(f'{node.stop_reason}; nothing trained, no checkpoint written')
-            return node.exit_code
+            bar.message(f'{fleet.stop_reason}; nothing trained, no checkpoint written')
+            return fleet.exit_code
         if session.done and session.evaluating is not None:
             bar.message(f'waiting for the held-out evaluation of step {session.evaluating:,}')
             session.finish_evaluation()
             for notice in session.take_notices():
                 bar.message(notice)
         path = session.save()
-        reason, lost = node.stop_reason, session.agent.learner_lost
+        reason, lost = fleet.stop_reason, session.agent.learner_lost
         if lost is not None and lost not in reason:
-            reason, node.exit_code = f'{reason}; {lost}', node.exit_code or 1
+            reason, fleet.exit_code = f'{reason}; {lost}', fleet.exit_code or 1
         bar.message(f'{reason}; checkpoint saved: {path} (step {session.steps}, '
                     f'{session.episodes} episodes)')
-        if node.exit_code == 0 and not stop_signal:
+        if fleet.exit_code == 0 and not stop_signal:
             bar.message(f'resume with: ros2 run dqn_agent train --resume {run_dir}')
-        return node.exit_code
+        return fleet.exit_code
     except (ConfigError, CheckpointError, TrainingError, ChildError) as error:
         bar.message(f'error: {error}')
         return 1
     finally:
-        if node is not None and rclpy.ok():
-            node.publish_stop()
+        robots = fleet.members if fleet is not None else [node] if node is not None else []
+        if rclpy.ok():
+            for member in robots:
+                member.publish_stop()
         if supervisor is not None:
             supervisor.stop()
         if session is not None:
             session.close()
+        for member in robots:
+            if member is not node:
+                member.destroy_node()
         end_node(node)
 
 

@@ -7,6 +7,11 @@ simulator one control period. Episodes begin by setting the simulator's track, s
 pose and calling its reset service; a stall cuts the episode off and begins the next
 (:class:`line_follow_contract.lockstep.LockstepController`). The command line around the node
 (children, run directory, signals, checkpoints on the way out) is ``dqn_agent.train_cli``.
+
+With several robots there is one node per robot, in the robot's namespace, all members of one
+``dqn_agent.fleet.Fleet``: a node pairs its robot's frames and hands them to the fleet, which
+decides for the robots together; a robot whose resets go unanswered ``STALLS_TO_LEAVE``
+times in a row leaves the fleet.
 """
 
 from dataclasses import dataclass
@@ -30,7 +35,6 @@ from std_srvs.srv import Trigger
 
 from .config import DqnConfig, preset
 from .train_graph import SIM_NODE
-from .training import TrainingSession
 
 NODE_NAME = 'dqn_agent'
 
@@ -42,6 +46,9 @@ class TrainNodeSettings(LockstepSettings):
     simulator_node: str = setting(
         SIM_NODE, 'Node whose track and seed parameters are set before each reset')
     progress_period: float = setting(0.5, 'Seconds between progress bar updates', 0.05, 60.0)
+    min_robots: int = setting(1, 'With robots > 1: end the run (saving) when fewer robots are '
+                                 'left in the fleet (a robot leaves when its simulator or '
+                                 'camera dies or stops answering)', 1, 64)
 
 
 def train_parameter_table(preset_name: str) -> dict:
@@ -54,6 +61,9 @@ PARAMETERS = train_parameter_table('default')
 MAX_PENDING_FRAMES = 8
 # Seconds between two log lines about one kind of bad state image (as line_camera's default).
 BAD_STATE_LOG_INTERVAL_S = 5.0
+# Stalls in a row (each stall_timeout s without a frame, then a reset) before a robot of a
+# fleet of several leaves it.
+STALLS_TO_LEAVE = 3
 
 
 class _Frame:
@@ -77,17 +87,19 @@ def measurement_from_msg(msg: PointStamped) -> LineMeasurement:
 class DqnTrainNode(LockstepController):
     """Online DQN trainer: /line_camera/state + /line_error in, /cmd_vel out, one per frame."""
 
-    def __init__(self, session: Optional[TrainingSession] = None, config_preset: str = 'default',
-                 **kwargs):
+    def __init__(self, config_preset: str = 'default', robot: int = 0, **kwargs):
         super().__init__(NODE_NAME, TrainNodeSettings, **kwargs)
         self.config = declare(self, DqnConfig, preset(config_preset))
-        self.session = session
+        self.robot = robot
+        self.label = self.get_namespace() if self.get_namespace() != '/' else 'the robot'
+        # Set by Fleet.join; in_flight: a command of this robot is on its way.
+        self.fleet = None
+        self.in_flight = False
+        self._stalls = 0
         self._frames: dict = {}
         self._current_track = None
         # Frames count from the first reset on; earlier ones only tell the stamp to beat.
         self.started = False
-        self.stop_reason: Optional[str] = None
-        self.exit_code = 0
         self._bad_states = ThrottledErrorLog(self.get_logger().warning, BAD_STATE_LOG_INTERVAL_S)
         self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
@@ -96,6 +108,11 @@ class DqnTrainNode(LockstepController):
                                  self._on_ground_truth, 10)
         self._sim_parameters = self.create_client(
             SetParameters, f'{self.settings.simulator_node}/set_parameters')
+
+    @property
+    def session(self):
+        """Return the fleet's TrainingSession."""
+        return self.fleet.session
 
     # --- frames -------------------------------------------------------------------------
     def _frame(self, stamp_ns: int) -> Optional[_Frame]:
@@ -127,8 +144,9 @@ class DqnTrainNode(LockstepController):
         self._frames.pop(stamp_ns, None)
         # Between episodes the stall timer resets again: a camera sending only bad states
         # costs one reset per stall_timeout, not a loop of them.
-        if self.started and self.session.in_episode and not self.session.done:
-            self.session.abort_episode('bad state image')
+        if (self.started and self.session.robot_in_episode(self.robot)
+                and not self.session.done):
+            self.session.abort_episode('bad state image', self.robot)
             self.begin_episode()
 
     def _on_error(self, msg: PointStamped) -> None:
@@ -153,16 +171,8 @@ class DqnTrainNode(LockstepController):
         self.accept_frame(stamp_ns)
         if not self.started:
             return  # a frame from before our first reset: only its stamp matters
-        if self.session.done:
-            self.stop(f'trained {self.session.steps} steps')
-            return
-        decision = self.session.on_frame(frame.state, frame.measurement, frame.ground_truth)
-        if self.session.done:
-            self.stop(f'trained {self.session.steps} steps')
-        elif decision.episode_over:
-            self.begin_episode()
-        else:
-            self.publish_command(decision.linear_x, decision.angular_z)
+        self._stalls = 0
+        self.fleet.offer(self, frame.state, frame.measurement, frame.ground_truth)
 
     # --- episodes -----------------------------------------------------------------------
     @property
@@ -174,7 +184,8 @@ class DqnTrainNode(LockstepController):
     def begin_episode(self) -> None:
         """Ask the simulator for the session's next episode (track, seed, start pose)."""
         self.started = True
-        plan = self.session.next_episode()
+        self.in_flight = False
+        plan = self.session.next_episode(self.robot)
         parameters = [Parameter('seed', value=plan.seed),
                       Parameter('reset_pose', value='random' if plan.random_start else 'start')]
         if plan.track != self._current_track:
@@ -201,19 +212,23 @@ class DqnTrainNode(LockstepController):
         self.reset_client.call_async(Trigger.Request())
 
     def stall_armed(self) -> bool:
-        """Tell whether a stall matters: only from the first episode on, until the stop."""
-        return self.started and self.stop_reason is None
+        """Tell whether a stall matters: from the first episode on, in the fleet, until the stop."""
+        return (self.started and self.fleet.stop_reason is None
+                and self in self.fleet.active)
 
     def on_stall(self, idle_s: float) -> None:
-        """Cut the episode off and begin the next one (settings, then the reset)."""
-        if self.session.in_episode:
+        """Cut the episode off and begin the next one; in a fleet, leave it after a few."""
+        self._stalls += 1
+        if len(self.fleet.members) > 1 and self._stalls >= STALLS_TO_LEAVE:
+            self.fleet.leave(self, f'no new frame for {idle_s:.1f} s after '
+                                   f'{self._stalls - 1} resets in a row')
+            return
+        if self.session.robot_in_episode(self.robot):
             self.get_logger().warning(f'no new frame for {idle_s:.1f} s: cutting the episode '
                                       'off and resetting the simulator')
-            self.session.abort_episode('stalled')
+            self.session.abort_episode('stalled', self.robot)
         self.begin_episode()
 
     def stop(self, reason: str, exit_code: int = 0) -> None:
         """Make the spin loop end (first reason wins)."""
-        if self.stop_reason is None:
-            self.stop_reason = reason
-            self.exit_code = exit_code
+        self.fleet.stop(reason, exit_code)

@@ -9,6 +9,11 @@ ground-truth progress, decides termination (off the line for more than ``lost_li
 frames) versus truncation (``max_episode_steps``) with ``reward.EpisodeRules``, runs the agent, logs each episode (``dqn_agent.run_log``), and checkpoints every
 ``checkpoint_interval`` steps (``save()`` at any time, e.g. on Ctrl-C).
 
+With ``config.robots`` > 1 the caller drives several robots: every call names its ``robot``,
+each robot has its own episode, tracks and seeds (``next_episode(robot)``), and
+``on_frames`` takes the frames of several robots at once and acts for all of them with one
+forward pass. Steps, the replay ratio, checkpoints and evaluations count every robot's steps.
+
 Every ``eval_interval`` steps a held-out evaluation (``dqn_agent.held_out``) drives a snapshot
 of the policy one lap of each ``eval_tracks`` track in a child process; its rows go to
 ``eval.csv`` (``held_out.EVAL_CSV_COLUMNS``) and the best evaluation's snapshot is ``best.pt``.
@@ -93,10 +98,31 @@ class _Episode:
     laps: float = math.nan
 
 
-def episode_seed(config: DqnConfig, episode: int) -> int:
-    """Return the reset seed of ``episode``: a fixed function of the run seed."""
+@dataclass(frozen=True)
+class RobotFrame:
+    """One robot's frame for ``on_frames``: its DQN state, line measurement, ground truth."""
+
+    robot: int
+    state: np.ndarray
+    measurement: Any
+    ground_truth: Any | None = None
+
+
+@dataclass
+class _Robot:
+    """What the session keeps per robot: its rules, running episode, last action, plans."""
+
+    rules: EpisodeRules
+    episode: _Episode | None = None
+    last_action: int = -1
+    episodes: int = 0
+
+
+def episode_seed(config: DqnConfig, episode: int, robot: int = 0) -> int:
+    """Return the reset seed of a robot's ``episode``: a fixed function of the run seed."""
+    entropy = [config.seed, 3, episode] + ([robot] if robot else [])
     # 31 bits: the simulator takes seeds as non-negative int32 ROS parameters.
-    return int(np.random.SeedSequence([config.seed, 3, episode]).generate_state(1)[0] >> 1)
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0] >> 1)
 
 
 class TrainingSession:
@@ -114,8 +140,10 @@ class TrainingSession:
         self.config = config
         self.run_dir = open_run_dir(run_dir, resume)
         self.actions: tuple[Action, ...] = tuple(action_set(config.action_set))
-        self.rules = EpisodeRules(config.reward, self.actions, config.max_episode_steps,
-                                  config.lost_line_patience)
+        self._robots = [_Robot(EpisodeRules(config.reward, self.actions,
+                                            config.max_episode_steps,
+                                            config.lost_line_patience))
+                        for _ in range(config.robots)]
         self._clock = clock
         self.agent = DqnAgent(config, len(self.actions), device=device)
         (self.run_dir / NUMERICS_FILE).write_text(json.dumps(
@@ -140,8 +168,6 @@ class TrainingSession:
         self._started = clock()
         self._rate_samples: deque[tuple[float, int]] = deque([(self._started, self.steps)],
                                                              maxlen=30)
-        self._episode: _Episode | None = None
-        self._last_action = -1
         self._next_checkpoint = config.checkpoint_interval * (
             self.steps // config.checkpoint_interval + 1)
         self._evaluator = None
@@ -153,7 +179,8 @@ class TrainingSession:
                 self.steps // config.eval_interval + 1)
         self._log = RunLog(self.run_dir, self.episodes,
                            self._evaluations if self._evaluator is not None else None,
-                           tensorboard, purge_step=self.steps if resume else None)
+                           tensorboard, purge_step=self.steps if resume else None,
+                           robots=config.robots)
 
     @property
     def steps(self) -> int:
@@ -167,18 +194,23 @@ class TrainingSession:
 
     @property
     def in_episode(self) -> bool:
-        """Return True while an episode is running (its first frame has been seen)."""
-        return self._episode is not None
+        """Return True while robot 0's episode is running (its first frame has been seen)."""
+        return self.robot_in_episode(0)
 
-    def next_episode(self) -> EpisodePlan:
-        """Return how to reset for the next episode (tracks taken in turn, seeded starts)."""
+    def robot_in_episode(self, robot: int) -> bool:
+        """Return True while the robot's episode is running."""
+        return self._robots[robot].episode is not None
+
+    def next_episode(self, robot: int = 0) -> EpisodePlan:
+        """Return how to reset the robot's next episode (tracks in turn, seeded starts)."""
         tracks = self.config.train_tracks
-        return EpisodePlan(episode=self.episodes, track=tracks[self.episodes % len(tracks)],
-                           seed=episode_seed(self.config, self.episodes),
+        own = self._robots[robot].episodes
+        return EpisodePlan(episode=self.episodes, track=tracks[(robot + own) % len(tracks)],
+                           seed=episode_seed(self.config, own, robot),
                            random_start=self.config.random_start)
 
     def on_frame(self, state: np.ndarray, measurement: Any,
-                 ground_truth: Any | None = None) -> Decision:
+                 ground_truth: Any | None = None, robot: int = 0) -> Decision:
         """
         Take the next frame and return what to do.
 
@@ -187,20 +219,58 @@ class TrainingSession:
         (``progress_m``, ``laps``) or None. The first frame after a reset begins an episode; a
         decision with ``episode_over`` asks the caller to reset.
         """
+        return self.on_frames([RobotFrame(robot, state, measurement, ground_truth)])[0]
+
+    def on_frames(self, frames: list[RobotFrame]) -> list[Decision | None]:
+        """
+        Take the frames of several robots (one each) and return each one's decision.
+
+        The robots act with one forward pass. Once ``total_steps`` are trained, the frames
+        left get None (no step is taken from them).
+        """
+        decisions: list[Decision | None] = [None] * len(frames)
+        acting: list[tuple[int, np.ndarray]] = []
+        ended: list[tuple[int, Any]] = []
+        for index, frame in enumerate(frames):
+            if self.done:
+                break
+            outcome, stack = self._observe(frame)
+            if stack is not None:
+                acting.append((index, stack))
+            else:
+                ended.append((index, outcome))
+        actions = self.agent.choose([frames[index].robot for index, _ in acting],
+                                    [stack for _, stack in acting]) if acting else []
+        for (index, _), action in zip(acting, actions):
+            decisions[index] = self._command(self._robots[frames[index].robot], action)
+        self._checkpoint_and_evaluate()
+        for index, outcome in ended:
+            self._finish_episode(frames[index].robot, outcome.terminated, outcome.truncated)
+            decisions[index] = Decision(-1, 0.0, 0.0, True, outcome.reason)
+        return decisions
+
+    def _observe(self, frame: RobotFrame) -> tuple[Any, np.ndarray | None]:
+        """Judge a robot's frame and store its transition; return the outcome and its stack."""
+        ground_truth = frame.ground_truth
         progress_m = None if ground_truth is None else ground_truth.progress_m
-        if self._episode is None:
-            self._episode = _Episode()
-            self._note_ground_truth(ground_truth)
-            self.rules.start_episode(progress_m)
-            return self._command(self.agent.begin_episode(state))
-        episode = self._episode
+        stream, robot = frame.robot, self._robots[frame.robot]
+        if robot.episode is None:
+            robot.episode = _Episode()
+            self._note_ground_truth(robot.episode, ground_truth)
+            robot.rules.start_episode(progress_m)
+            return None, self.agent.observe(frame.state, stream=stream)
+        episode = robot.episode
         episode.steps += 1
-        episode.forward_actions += self.actions[self._last_action].linear_x > 0.0
-        outcome = self.rules.judge(self._last_action, float(measurement.error_px),
-                                   bool(measurement.seen), episode.steps, progress_m)
+        episode.forward_actions += self.actions[robot.last_action].linear_x > 0.0
+        outcome = robot.rules.judge(robot.last_action, float(frame.measurement.error_px),
+                                    bool(frame.measurement.seen), episode.steps, progress_m)
         episode.reward += outcome.reward
-        self._note_ground_truth(ground_truth)
-        action = self.agent.step(state, outcome.reward, outcome.terminated, outcome.truncated)
+        self._note_ground_truth(episode, ground_truth)
+        return outcome, self.agent.observe(
+            frame.state, (outcome.reward, outcome.terminated, outcome.truncated), stream)
+
+    def _checkpoint_and_evaluate(self) -> None:
+        """Save and start a held-out evaluation when their intervals have passed."""
         if self.steps >= self._next_checkpoint:
             self._next_checkpoint += self.config.checkpoint_interval
             self.save()
@@ -208,41 +278,41 @@ class TrainingSession:
             if self.steps >= self._next_evaluation:
                 self._next_evaluation += self.config.eval_interval
                 self._start_evaluation()
-        if action is None:
-            self._finish_episode(outcome.terminated, outcome.truncated)
-            return Decision(-1, 0.0, 0.0, True, outcome.reason)
-        return self._command(action)
 
-    def abort_episode(self, reason: str = 'cut off') -> None:
+    def abort_episode(self, reason: str = 'cut off', robot: int = 0) -> None:
         """
-        End the running episode without a last transition (e.g. the simulator stalled).
+        End the robot's running episode without a last transition (e.g. a stall).
 
         It is logged with terminated = truncated = 0, and ``reason`` goes to TensorBoard.
         """
-        if self._episode is None:
+        if self._robots[robot].episode is None:
             return
-        self.agent.abandon_episode()
+        self.agent.abandon_episode(robot)
         self._log.cut_off(self.episodes, reason, self.steps)
-        self._finish_episode(False, False)
+        self._finish_episode(robot, False, False)
 
-    def _command(self, action: int) -> Decision:
-        self._last_action = action
+    def _command(self, robot: _Robot, action: int) -> Decision:
+        robot.last_action = action
         chosen = self.actions[action]
         return Decision(action, chosen.linear_x, chosen.angular_z, False)
 
-    def _note_ground_truth(self, ground_truth: Any | None) -> None:
+    @staticmethod
+    def _note_ground_truth(episode: _Episode, ground_truth: Any | None) -> None:
         if ground_truth is not None:
-            self._episode.progress_m = float(ground_truth.progress_m)
-            self._episode.laps = float(ground_truth.laps)
+            episode.progress_m = float(ground_truth.progress_m)
+            episode.laps = float(ground_truth.laps)
 
-    def _finish_episode(self, terminated: bool, truncated: bool) -> None:
-        episode, self._episode = self._episode, None
+    def _finish_episode(self, index: int, terminated: bool, truncated: bool) -> None:
+        robot = self._robots[index]
+        episode, robot.episode = robot.episode, None
+        robot.episodes += 1
         self._rewards.append(episode.reward)
         forward_share = episode.forward_actions / max(episode.steps, 1)
         self._recent.append((forward_share, episode.progress_m, episode.laps))
         stats = self.agent.stats
         row = {
-            'episode': self.episodes, 'total_steps': self.steps, 'n_step': episode.steps,
+            'episode': self.episodes, 'robot': index, 'total_steps': self.steps,
+            'n_step': episode.steps,
             'reward': episode.reward, 'average_reward': self.average_reward,
             'forward_share': forward_share, 'progress_m': episode.progress_m,
             'laps': episode.laps, 'terminated': int(terminated), 'truncated': int(truncated),
@@ -360,6 +430,7 @@ class TrainingSession:
             'agent': self.agent.get_state(include_replay=self.config.save_replay),
             'session': {
                 'episodes': self.episodes,
+                'robot_episodes': [robot.episodes for robot in self._robots],
                 'rewards': list(self._rewards),
                 'recent': [list(item) for item in self._recent],
                 'best_average': self._best_average,
@@ -390,6 +461,10 @@ class TrainingSession:
             self.agent.set_state(payload['agent'])
             session = payload['session']
             self.episodes = int(session['episodes'])
+            # Runs of one robot before robots existed: its episodes are the run's.
+            for robot, count in zip(self._robots,
+                                    session.get('robot_episodes', [self.episodes])):
+                robot.episodes = int(count)
             self._rewards.extend(float(value) for value in session['rewards'])
             self._recent.extend(tuple(item) for item in session['recent'])
             self._best_average = float(session['best_average'])

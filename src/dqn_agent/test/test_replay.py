@@ -175,3 +175,52 @@ def test_a_shared_ring_of_another_size_is_refused():
     shared = ReplayBuffer(100).share_memory()
     with pytest.raises(ValueError, match='shape'):
         ReplayBuffer(200, shared=shared)
+
+
+def test_robots_streams_never_mix_frames_in_a_stack_nor_returns_across_robots():
+    # Two robots step in turn into one small ring (each stream wraps several times). Robot r's
+    # frames are 128 * r + the step in its episode, its rewards 1 (robot 0) or 10 (robot 1).
+    gamma, n_step, depth = 0.9, 3, 4
+    replay = ReplayBuffer(2 * 60, frame_shape=(2, 2), frame_stack=depth, n_step=n_step,
+                          gamma=gamma, seed=3, streams=2)
+    lengths = {0: [7, 12, 5, 20, 9] * 4, 1: [11, 4, 16, 8] * 5}
+    progress = {robot: [0, 0] for robot in (0, 1)}  # (episode, step)
+    for robot in (0, 1):
+        replay.start_episode(frame(128 * robot, (2, 2)), stream=robot)
+    for _ in range(160):
+        for robot in (0, 1):
+            episode, step = progress[robot]
+            step += 1
+            last = step == lengths[robot][episode]
+            replay.append(robot, 1.0 + 9.0 * robot, frame(128 * robot + step, (2, 2)),
+                          terminated=last and episode % 2 == 0,
+                          truncated=last and episode % 2 == 1, stream=robot)
+            if last:
+                episode, step = episode + 1, 0
+                replay.start_episode(frame(128 * robot, (2, 2)), stream=robot)
+            progress[robot] = [episode, step]
+    one_robot_returns = {round(sum(gamma ** k for k in range(steps)), 5)
+                         for steps in range(1, n_step + 1)}
+    for _ in range(20):
+        batch = replay.sample(64)
+        for states, next_states, action, returned, discount in zip(
+                batch.states[:, :, 0, 0].astype(int), batch.next_states[:, :, 0, 0].astype(int),
+                batch.actions, batch.returns, batch.discounts):
+            robot = action  # robot r took action r
+            for stack in (states, next_states):
+                assert all(128 * robot <= value < 128 * (robot + 1) for value in stack), stack
+                steps = np.diff(stack)
+                # the first frame repeated at an episode start, then one step at a time
+                assert set(steps) <= {0, 1} and list(steps) == sorted(steps), stack
+            assert round(float(returned) / (1.0 + 9.0 * robot), 5) in one_robot_returns
+            assert discount == 0.0 or round(float(discount), 5) in {
+                round(gamma ** k, 5) for k in range(1, n_step + 1)}
+    restored = ReplayBuffer(2 * 60, frame_shape=(2, 2), frame_stack=depth, n_step=n_step,
+                            gamma=gamma, streams=2)
+    restored.load_state_dict(replay.state_dict())
+    first, second = replay.sample(16), restored.sample(16)
+    assert np.array_equal(first.states, second.states)
+    assert np.array_equal(first.returns, second.returns)
+    with pytest.raises(ValueError, match='streams'):
+        ReplayBuffer(2 * 60, frame_shape=(2, 2), frame_stack=depth,
+                     n_step=n_step).load_state_dict(replay.state_dict())

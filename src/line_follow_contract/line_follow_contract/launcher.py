@@ -70,7 +70,9 @@ class ChildSpec:
     What to start: a package's executable with arguments and ROS parameters.
 
     ``name`` names the log file; with ``remap_node`` it is also the node's name
-    (``-r __node:=name``), else the node keeps the name its executable gives it.
+    (``-r __node:=name``), else the node keeps the name its executable gives it. A
+    ``namespace`` (``/robot_0``) moves the node and all its relative names there (``-r
+    __ns:=``); the log file is then ``robot_0.<name>.log``.
     """
 
     name: str
@@ -79,14 +81,22 @@ class ChildSpec:
     parameters: dict = field(default_factory=dict)
     arguments: Sequence[str] = ()
     remap_node: bool = True
+    namespace: str = ''
+
+    @property
+    def label(self) -> str:
+        """Return the child's name with its namespace (``/robot_0/fwmr_sim``, or ``name``)."""
+        return f'{self.namespace}/{self.name}' if self.namespace else self.name
 
     def command(self) -> list:
         """Return the command line of the child."""
         command = [str(find_executable(self.package, self.executable)), *self.arguments]
-        if self.remap_node or self.parameters:
+        if self.remap_node or self.parameters or self.namespace:
             command.append('--ros-args')
         if self.remap_node:
             command += ['-r', f'__node:={self.name}']
+        if self.namespace:
+            command += ['-r', f'__ns:={self.namespace}']
         for key, value in self.parameters.items():
             command += ['-p', f'{key}:={parameter_text(value)}']
         return command
@@ -111,7 +121,7 @@ class ChildProcess:
         self.name = spec.name
         log_dir = Path(log_dir)
         log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_path = log_dir / f'{spec.name}.log'
+        self.log_path = log_dir / f"{spec.label.strip('/').replace('/', '.')}.log"
         self._log = open(self.log_path, 'a', encoding='utf-8')
         self._echo = echo
         self.command = spec.command()
@@ -144,7 +154,7 @@ class ChildProcess:
                     line = f'cannot write {self.log_path} ({error}); its output is dropped\n'
             if self._echo is not None and (not log_ok
                                            or any(mark in line for mark in ECHO_MARKERS)):
-                self._echo.write(f'[{self.spec.name}] {line}')
+                self._echo.write(f'[{self.spec.label}] {line}')
         try:
             self._log.close()
         except OSError:
