@@ -95,7 +95,7 @@ class Fleet:
             self.stop(f'trained {session.steps} steps')
 
     def leave(self, member: Any, reason: str) -> None:
-        """Let a robot leave (safe from any thread; handled by :meth:`handle_departures`)."""
+        """Note that a robot leaves, from any thread (:meth:`handle_departures` acts on it)."""
         self._departures.append((member, reason))
 
     def handle_departures(self) -> None:

@@ -212,7 +212,7 @@ class DqnTrainNode(LockstepController):
         self.reset_client.call_async(Trigger.Request())
 
     def stall_armed(self) -> bool:
-        """Tell whether a stall matters: from the first episode on, in the fleet, until the stop."""
+        """Tell whether a stall matters: from the first episode on, in the fleet, till the stop."""
         return (self.started and self.fleet.stop_reason is None
                 and self in self.fleet.active)
 
