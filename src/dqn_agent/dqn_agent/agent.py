@@ -20,7 +20,7 @@ import torch
 
 from . import cpu_placement
 from .calibration import choose_acting_numerics, choose_update_numerics, NumericsChoice
-from .config import DqnConfig
+from .config import ConfigError, DqnConfig
 from .learner import AgentStats
 from .learner_placement import start_schedule
 from .network import QNetwork
@@ -31,6 +31,15 @@ def mirror_map_of(action_set_name: str) -> list[int]:
     """Return, for each action index, the index of its left/right mirror image."""
     actions = action_set(action_set_name)
     return [mirror_action_index(actions, index) for index in range(len(actions))]
+
+
+def resolve_device(setting: str) -> str:
+    """Return the torch device of a ``device`` setting: auto = CUDA where this torch has it."""
+    if setting == 'auto':
+        return 'cuda' if torch.cuda.is_available() else 'cpu'
+    if setting == 'cuda' and not torch.cuda.is_available():
+        raise ConfigError(f'device cuda: this torch ({torch.__version__}) sees no CUDA device')
+    return setting
 
 
 def linear_epsilon(config: DqnConfig, step: int) -> float:

@@ -51,6 +51,7 @@ ACTION_SET_NAMES = ('paper', 'wide')
 REWARD_NAMES = ('paper', 'corrected', 'precision', 'progress')
 LEARNERS = ('sync', 'thread', 'process')
 CPU_AFFINITIES = ('auto', 'none')
+DEVICES = ('auto', 'cpu', 'cuda')
 NUMERICS_SETTINGS = ('auto', 'measure') + ALL_NAMES
 # Parameters of older runs that no longer exist; a resumed run ignores them.
 RETIRED_PARAMETERS = ('bf16_autocast',)  # the numerics are timed, not read off a flag
@@ -167,6 +168,8 @@ class DqnConfig(Settings):
                                     'candidates timed on this machine (cached per CPU and '
                                     'torch version), measure = time them again now, or one '
                                     'candidate forced', choices=NUMERICS_SETTINGS)
+    device: str = setting('auto', 'Where the networks act and learn: auto = CUDA where the '
+                                  'installed torch has it, else the CPU', choices=DEVICES)
 
     @property
     def state_shape(self) -> tuple[int, int]:

@@ -182,6 +182,7 @@ def main(args=None) -> int:
         state = f'resumed at step {session.steps}' if resume else 'new run'
         bar.message(f'run directory: {run_dir} ({state}); '
                     f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
+        bar.message(f'device: {session.agent.device} (device: {config.device})')
         for choice in session.agent.numerics.values():
             bar.message(f'numerics of the {choice.summary()}')
         fleet = _fleet(node, session, namespaces, options.preset)

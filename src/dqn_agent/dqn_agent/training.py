@@ -31,7 +31,7 @@ from typing import Any, Callable
 from line_follow_contract.actions import Action, action_set
 import numpy as np
 
-from .agent import DqnAgent
+from .agent import DqnAgent, resolve_device
 from .checkpoint import check_compatible, CheckpointError, load_checkpoint, save_checkpoint
 from .config import DqnConfig, saved_config
 from .held_out import EvaluationRound, HeldOutEvaluator
@@ -45,7 +45,8 @@ AVERAGE_WINDOW = 100
 NUMERICS_FILE = 'numerics.json'
 # Fields that may differ between a run and its resumption: they do not change what is learned.
 RESUME_OVERRIDABLE = ('total_steps', 'checkpoint_interval', 'save_replay', 'torch_threads',
-                      'learner', 'numerics', 'eval_interval', 'eval_tracks', 'eval_max_steps')
+                      'learner', 'numerics', 'eval_interval', 'eval_tracks', 'eval_max_steps',
+                      'device')
 EVAL_DIR = 'eval'
 # At the end of a run, how long ``finish_evaluation`` waits for the one still running.
 FINAL_EVALUATION_TIMEOUT_S = 600.0
@@ -135,7 +136,7 @@ class TrainingSession:
     """
 
     def __init__(self, config: DqnConfig, run_dir: str | os.PathLike, resume: bool = False,
-                 device: str = 'cpu', tensorboard: bool = True,
+                 device: str | None = None, tensorboard: bool = True,
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.config = config
         self.run_dir = open_run_dir(run_dir, resume)
@@ -145,7 +146,8 @@ class TrainingSession:
                                             config.lost_line_patience))
                         for _ in range(config.robots)]
         self._clock = clock
-        self.agent = DqnAgent(config, len(self.actions), device=device)
+        self.agent = DqnAgent(config, len(self.actions),
+                              device=device or resolve_device(config.device))
         (self.run_dir / NUMERICS_FILE).write_text(json.dumps(
             {role: choice.to_dict() for role, choice in self.agent.numerics.items()},
             indent=1) + '\n')

@@ -5,8 +5,8 @@ import os
 import signal
 import threading
 
-from dqn_agent.agent import DqnAgent, linear_epsilon, mirror_map_of
-from dqn_agent.config import DqnConfig
+from dqn_agent.agent import DqnAgent, linear_epsilon, mirror_map_of, resolve_device
+from dqn_agent.config import ConfigError, DqnConfig
 from dqn_agent.cpu_placement import process_cpus, thread_cpu_sets
 from dqn_agent.numerics import BASELINE
 from dqn_agent.schedules import LearnerError
@@ -332,3 +332,36 @@ def test_learner_process_runs_alone_on_the_last_cpu_until_the_agent_closes():
     with DqnAgent(small_config(learner='process', cpu_affinity='none'), 3) as agent:
         agent.get_state()
         assert learner_and_own_cpus(agent) == ({available}, {available})
+
+
+def test_device_auto_takes_cuda_only_where_this_torch_has_it():
+    assert resolve_device('cpu') == 'cpu'
+    if torch.cuda.is_available():
+        assert resolve_device('auto') == 'cuda'
+    else:  # this machine's torch is CPU-only: auto is the CPU, cuda is refused in one line
+        assert resolve_device('auto') == 'cpu'
+        with pytest.raises(ConfigError, match='sees no CUDA device'):
+            resolve_device('cuda')
+
+
+def test_robots_act_together_with_one_forward_pass_each_on_its_own_stack():
+    config = DqnConfig(robots=2, learner='sync', replay_capacity=200, learning_starts=10**6,
+                       epsilon_start=0.0, epsilon_end=0.0)
+    with DqnAgent(config, 3) as agent:
+        batches = []
+        agent.online.features[0].register_forward_hook(
+            lambda module, inputs, output: batches.append(len(inputs[0])))
+        rng = np.random.default_rng(5)
+        frames = [rng.integers(0, 256, (84, 84), dtype=np.uint8) for _ in range(4)]
+        stacks = [agent.observe(frames[robot], stream=robot) for robot in (0, 1)]
+        actions = agent.choose([0, 1], stacks)
+        assert batches == [2]
+        stacks = [agent.observe(frames[2 + robot], (0.0, False, False), robot)
+                  for robot in (0, 1)]
+        # Each robot's stack holds its own frames only: its first one repeated, then the new.
+        for robot, stack in enumerate(stacks):
+            assert all(np.array_equal(layer, frames[robot]) for layer in stack[:-1])
+            assert np.array_equal(stack[-1], frames[2 + robot])
+        assert agent.choose([0, 1], stacks) == [int(agent.q_values(stack).argmax())
+                                                for stack in stacks]
+        assert len(actions) == 2 and agent.steps == 2 and agent.replay.transitions == 2
