@@ -24,6 +24,8 @@ def graph_children(config: DqnConfig, run_dir: Path, record: bool = False,
     children = []
     for robot, namespace in enumerate(robot_namespaces(config.robots)):
         suffix = namespace.replace('/', '_')
+        # Each robot's graph keeps its own sim time: its /clock is <namespace>/clock.
+        clock = ('--ros-args', '-r', f'/clock:={namespace}/clock') if namespace else ()
         monitor = {'csv_path': str(run_dir / f'monitor{suffix}.csv'), 'use_sim_time': True}
         if record:
             monitor['record_path'] = str(run_dir / f'recording{suffix}.mcap')
@@ -35,12 +37,12 @@ def graph_children(config: DqnConfig, run_dir: Path, record: bool = False,
                        'reset_pose': 'random' if config.random_start else 'start',
                        # The user's own track files, wherever they are, are set at run time.
                        'allow_any_track_path': any(map(track_spec_file, config.train_tracks)),
-                       **randomization}, namespace=namespace),
+                       **randomization}, clock, namespace=namespace),
             ChildSpec('line_camera', 'line_camera', 'line_camera',
-                      {'use_sim_time': True, 'state_size': config.state_size},
+                      {'use_sim_time': True, 'state_size': config.state_size}, clock,
                       namespace=namespace),
         ]
         if with_monitor:
             children.append(ChildSpec('line_error_monitor', 'line_error_monitor', 'monitor',
-                                      monitor, namespace=namespace))
+                                      monitor, clock, namespace=namespace))
     return children
