@@ -20,7 +20,8 @@ default, in each round:
 With ``--robots 1,2,4`` every graph trainer runs once per robot count, side by side in the
 round, with the same replay ratio (one update per ``train_frequency`` steps of all robots
 together): total environment steps/s, and learner updates/s (the checkpoint's update count
-over the training time after the warm-up). Per-process CPU is shown for one robot only.
+over the training time since the warm-up ended, interpolated between episode ends).
+Per-process CPU is shown for one robot only.
 
 The figure is environment steps per second while learning, read from each run's
 ``episodes.csv`` (steps and wall time at the end of each episode), so start-up and the warm-up
@@ -96,10 +97,14 @@ def cpu_seconds(pids: dict) -> dict:
 
 
 def updates_per_s(run_dir: Path, learning_starts: int) -> float:
-    """Return the learner's updates per second of training after the warm-up."""
-    learning = [row for row in episode_rows(run_dir) if row[0] >= learning_starts]
-    updates = load_checkpoint(run_dir / 'last.pt')['agent']['updates']
-    return updates / (learning[-1][1] - learning[0][1]) if len(learning) > 1 else float('nan')
+    """Return the learner's updates per second since the warm-up ended (all of its updates)."""
+    rows = [(0, 0.0)] + episode_rows(run_dir)
+    after = next(index for index, row in enumerate(rows) if row[0] >= learning_starts)
+    (steps_0, wall_0), (steps_1, wall_1) = rows[max(after - 1, 0)], rows[after]
+    # The wall time at the warm-up's last step, between the episode ends around it.
+    started = wall_0 + (wall_1 - wall_0) * (learning_starts - steps_0) / max(steps_1 - steps_0, 1)
+    checkpoint = load_checkpoint(run_dir / 'last.pt')  # saved at the run's end
+    return checkpoint['agent']['updates'] / (checkpoint['session']['wall_time_s'] - started)
 
 
 def run_graph(run_dir: Path, overrides: dict, learning_starts: int,

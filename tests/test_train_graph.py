@@ -4,9 +4,10 @@
 Covers training for a few hundred steps (loss changes, checkpoint and logs written), a child
 killed with SIGKILL mid-run (the run ends cleanly naming it, the checkpoint is intact, and
 ``--resume`` continues from it), Ctrl-C saving before exit, and a fleet of two robots that
-goes on training when one robot's simulator is killed.
+goes on training when one robot's simulator is killed or its camera stops answering.
 """
 
+import contextlib
 import csv
 import math
 import os
@@ -20,6 +21,7 @@ from line_follow_contract.testing import (child_processes, clean_stale_shm, Node
                                           wait_for)
 import numpy as np
 import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 # Small enough for a test, large enough that updates run: 64 warm-up steps, then one batch of
 # 32 every 4 steps.
@@ -158,7 +160,36 @@ def test_a_fleet_trains_on_when_one_robots_simulator_is_killed(tmp_path):
     assert [row['robot'] for row in rows[last_of_1 + 1:]] and all(
         row['robot'] == '0' for row in rows[last_of_1 + 1:])
     assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] == 900
+    scalars = EventAccumulator(str(run_dir / 'tensorboard')).Reload().Tags()['scalars']
+    assert {'episode/reward', 'robot_0/reward', 'robot_1/reward'} <= set(scalars)
     # A checkpoint of a fleet drives like any other.
     policy = GreedyPolicy.from_checkpoint(run_dir / 'last.pt', 'cpu')
     frame = np.zeros((policy.network.size, policy.network.size), dtype=np.uint8)
     assert policy.command(frame) in policy.commands
+
+
+def test_a_robot_that_stops_answering_leaves_the_fleet(tmp_path):
+    run_dir = tmp_path / 'run'
+    train = start_train(run_dir, 700, '--no-monitor', robots=2, eval_interval=0,
+                        stall_timeout=1.0)
+    camera = None
+    try:
+        wait_for(lambda: {row['robot'] for row in episode_rows(run_dir)} == {'0', '1'}
+                 or not train.is_running(), 120, what='an episode of each robot')
+        assert train.is_running(), train.output()
+        camera = namespaced_child(train.pid, 'line_camera', '/robot_1')
+        os.kill(camera, signal.SIGSTOP)
+        wait_for(lambda: 'left the fleet' in train.output() or not train.is_running(), 60,
+                 what='robot 1 leaving the fleet')
+        os.kill(camera, signal.SIGCONT)  # it answers again, but it has left: training goes on
+        code = train.wait(timeout=240)
+    finally:
+        if camera is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(camera, signal.SIGCONT)
+        train.stop()
+    output = train.output()
+    assert code == 0, output
+    assert '/robot_1 left the fleet: no new frame for ' in output, output
+    assert 'after 2 resets in a row; 1 of 2 left' in output, output
+    assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] == 700

@@ -84,15 +84,18 @@ def _wait_and_train(node: DqnTrainNode, fleet: Fleet, executor, bar: ProgressBar
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     waiting = list(fleet.members)
     while waiting and fleet.stop_reason is None and not stop_signal:
-        waiting = [member for member in waiting if not member.graph_ready]
+        waiting = [member for member in waiting
+                   if not member.graph_ready and member in fleet.active]
         if time.monotonic() > deadline:
-            where = ', '.join(member.label for member in waiting)
-            fleet.stop(f'no frame from the graph of {where} within {STARTUP_TIMEOUT_S:.0f} s '
-                       '(are fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
+            where = (' of ' + ', '.join(member.label for member in waiting)
+                     if len(fleet.members) > 1 else '')
+            fleet.stop(f'no frame from the graph{where} within {STARTUP_TIMEOUT_S:.0f} s (are '
+                       'fwmr_sim and line_camera running on this ROS_DOMAIN_ID?)', 1)
         executor.spin_once(timeout_sec=0.1)
+        fleet.handle_departures()
     if fleet.stop_reason is None and not stop_signal:
         node.create_timer(node.settings.progress_period, lambda: bar.show(fleet.session))
-        for member in fleet.members:
+        for member in fleet.active:
             member.begin_episode()
     while rclpy.ok() and fleet.stop_reason is None and not stop_signal:
         executor.spin_once(timeout_sec=fleet.wait_timeout(0.1))
