@@ -93,3 +93,19 @@ def test_summary_ranks_laps_then_progress_then_rmse():
     assert summary['worst_track'].startswith('parked (0/1 laps, 5%, 12.0 px)')
     with pytest.raises(SuiteError):
         summarize([])
+
+
+def test_the_acute_join_loses_the_line_and_the_vns_search_finds_it_again():
+    from line_camera.vns import VnsController
+    from line_error_monitor.evaluation import evaluate
+
+    track = resolve_suite_track(SuiteTrack('shipped:acute_join')).track
+    searching = evaluate(VnsController(), track, steps=400, lost_patience=60)
+    standing = evaluate(VnsController(search_lost_line=False), track, steps=400,
+                        lost_patience=60)
+    # Standing still, the line stays lost at the apex: the episode ends there, lost.
+    assert standing.episodes[0].ended == 'lost'
+    assert standing.trace.seen[-60:] == [False] * 60
+    # Searching, the line comes back within the patience every time it leaves the view.
+    assert searching.episodes[0].ended == 'steps'
+    assert 0 < searching.summary['lost_steps'] < 400 - 60
