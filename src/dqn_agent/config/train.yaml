@@ -38,6 +38,7 @@ dqn_agent:
     - reversed:seed:2
     - seed:3
     - reversed:seed:3
+    robots: 1
     checkpoint_interval: 10000
     eval_interval: 10000
     eval_tracks:
@@ -50,3 +51,4 @@ dqn_agent:
     learner: process
     cpu_affinity: auto
     numerics: auto
+    device: auto
