@@ -6,7 +6,8 @@ start to reset to, resets, then feeds every frame to ``on_frame(state, measureme
 ground_truth)`` and executes the returned ``Decision`` until ``decision.episode_over``. The
 session computes the reward from the previous action, the current error and the step's
 ground-truth progress, decides termination (off the line for more than ``lost_line_patience``
-frames) versus truncation (``max_episode_steps``) with ``reward.EpisodeRules``, runs the agent, logs each episode (``dqn_agent.run_log``), and checkpoints every
+frames) versus truncation (``max_episode_steps``) with ``reward.EpisodeRules``, runs the
+agent, logs each episode (``dqn_agent.run_log``), and checkpoints every
 ``checkpoint_interval`` steps (``save()`` at any time, e.g. on Ctrl-C).
 
 With ``config.robots`` > 1 the caller drives several robots: every call names its ``robot``,

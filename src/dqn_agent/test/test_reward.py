@@ -1,4 +1,4 @@
-"""Every row of the paper's Table 2, the corrected, precision and progress variants, episode rules."""
+"""Every row of Table 2, the corrected, precision and progress variants, episode rules."""
 
 import math
 
