@@ -137,11 +137,15 @@ def namespaced_child(pid: int, executable: str, namespace: str) -> int:
 
 def test_a_fleet_trains_on_when_one_robots_simulator_is_killed(tmp_path):
     run_dir = tmp_path / 'run'
-    train = start_train(run_dir, 900, '--no-monitor', robots=2, eval_interval=0)
+    # Every episode runs its 150 steps (never lost for long enough to end) on one track (a
+    # reset loads no other): robot 1 is in one when it is killed, 1 s after its first ended.
+    train = start_train(run_dir, 900, '--no-monitor', robots=2, eval_interval=0,
+                        lost_line_patience=10_000, train_tracks=['default'])
     try:
         wait_for(lambda: {row['robot'] for row in episode_rows(run_dir)} == {'0', '1'}
                  or not train.is_running(), 120, what='an episode of each robot')
         assert train.is_running(), train.output()
+        time.sleep(1.0)
         os.kill(namespaced_child(train.pid, 'fwmr_sim', '/robot_1'), signal.SIGKILL)
         code = train.wait(timeout=240)
     finally:
