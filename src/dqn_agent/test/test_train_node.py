@@ -83,3 +83,23 @@ def test_evaluation_notices_are_printed_without_a_progress_bar_too():
     session = SimpleNamespace(take_notices=lambda: ['eval @10,000: 3/3 lapped, RMSE 30.0 px'])
     ProgressBar(stream=stream, enabled=False).show(session)
     assert stream.getvalue() == 'eval @10,000: 3/3 lapped, RMSE 30.0 px\n'
+
+
+def test_robots_get_an_actor_graph_each_in_its_namespace_with_its_own_clock(tmp_path: Path):
+    config = DqnConfig(robots=2, train_tracks=['default', 'seed:1', 'seed:2'])
+    children = graph_children(config, tmp_path)
+    assert [child.label for child in children] == [
+        f'/robot_{robot}/{name}' for robot in (0, 1)
+        for name in ('fwmr_sim', 'line_camera', 'line_error_monitor')]
+    simulators = [child for child in children if child.name == 'fwmr_sim']
+    assert [child.parameters['track'] for child in simulators] == ['default', 'seed:1']
+    command = simulators[1].command()
+    assert command[command.index('__ns:=/robot_1') - 1] == '-r'
+    assert '/clock:=/robot_1/clock' in command
+    monitors = [child.parameters['csv_path'] for child in children
+                if child.name == 'line_error_monitor']
+    assert monitors == [str(tmp_path / 'monitor_robot_0.csv'),
+                        str(tmp_path / 'monitor_robot_1.csv')]
+    # One robot: the root graph, as before.
+    assert all(child.namespace == '' and '__ns' not in ' '.join(child.command())
+               for child in graph_children(DqnConfig(), tmp_path))
