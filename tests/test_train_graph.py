@@ -196,4 +196,35 @@ def test_a_robot_that_stops_answering_leaves_the_fleet(tmp_path):
     assert code == 0, output
     assert '/robot_1 left the fleet: no new frame for ' in output, output
     assert 'after 2 resets in a row; 1 of 2 left' in output, output
+    # Answering again after SIGCONT, it rejoins.
+    assert '/robot_1 rejoined the fleet; 2 of 2 robots' in output, output
     assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] == 700
+
+
+def test_a_simulator_restarted_under_the_same_namespace_rejoins_the_fleet(tmp_path):
+    run_dir = tmp_path / 'run'
+    train = start_train(run_dir, 1500, '--no-monitor', robots=2, eval_interval=0,
+                        lost_line_patience=10_000, train_tracks=['default'])
+    restarted = None
+    try:
+        wait_for(lambda: {row['robot'] for row in episode_rows(run_dir)} == {'0', '1'}
+                 or not train.is_running(), 120, what='an episode of each robot')
+        os.kill(namespaced_child(train.pid, 'fwmr_sim', '/robot_1'), signal.SIGKILL)
+        wait_for(lambda: 'left the fleet' in train.output() or not train.is_running(), 60,
+                 what='robot 1 leaving the fleet')
+        restarted = NodeProcess('fwmr_sim', 'fwmr_sim', [
+            '--ros-args', '-r', '__ns:=/robot_1', '-r', '/clock:=/robot_1/clock'],
+            parameters={'mode': 'lockstep'}, log_dir=tmp_path / 'restarted')
+        code = train.wait(timeout=240)
+    finally:
+        train.stop()
+        if restarted is not None:
+            restarted.stop()
+    output = train.output()
+    assert code == 0, output
+    assert '/robot_1 rejoined the fleet; 2 of 2 robots' in output, output
+    rows = episode_rows(run_dir)
+    cut = next(index for index, row in enumerate(rows)
+               if row['robot'] == '1' and (row['terminated'], row['truncated']) == ('0', '0'))
+    # After the rejoin robot 1 drives whole episodes again on the new simulator.
+    assert any(row['robot'] == '1' and row['truncated'] == '1' for row in rows[cut + 1:]), rows

@@ -8,7 +8,9 @@ forward pass) as soon as no robot it commanded is still on its way, or ``batch_w
 the first waiting frame (a robot that stopped answering holds the others up no longer). A
 robot whose simulator or camera died or that stopped answering leaves with one line naming
 it; its unfinished episode is cut off, not stored as terminal. The run stops when fewer than
-``min_robots`` (at least one) are left. No rclpy here: members are duck-typed.
+``min_robots`` (at least one) are left. A robot that left and sends a frame again (its graph
+restarted under the same namespace, or answers again) rejoins with a new episode. No rclpy
+here: members are duck-typed.
 """
 
 import time
@@ -25,7 +27,9 @@ class Fleet:
     The robots of one trainer and the session they train.
 
     A member has ``robot`` (its index), ``label`` (its namespace), ``in_flight`` (a command of
-    it is on its way), ``begin_episode()`` and ``publish_command(linear_x, angular_z)``.
+    it is on its way), ``begin_episode()``, ``publish_command(linear_x, angular_z)`` and
+    ``forget_last_frame()`` (called when it leaves: a restarted simulator's stamps start
+    again).
     """
 
     def __init__(self, session: Optional[TrainingSession], min_robots: int = 1,
@@ -109,6 +113,7 @@ class Fleet:
                 return
             self.active.remove(member)
             self._waiting.pop(member.robot, None)
+            member.forget_last_frame()
             self.session.abort_episode(f'{member.label} left the fleet', member.robot)
             line = f'{member.label} left the fleet: {reason}'
             self.notices.append(f'{line}; {len(self.active)} of {len(self.members)} left')
@@ -117,6 +122,16 @@ class Fleet:
                 return
             if self._waiting and not any(other.in_flight for other in self.active):
                 self.decide()
+
+    def rejoin(self, member: Any) -> None:
+        """Take back a robot that left and sent a frame again; it begins a new episode."""
+        if member in self.active or self.stop_reason is not None:
+            return
+        self.active.append(member)
+        self.active.sort(key=lambda other: other.robot)
+        self.notices.append(f'{member.label} rejoined the fleet; {len(self.active)} of '
+                            f'{len(self.members)} robots')
+        member.begin_episode()
 
     def take_notices(self) -> list[str]:
         """Return (and forget) the lines for the user: robots that left."""

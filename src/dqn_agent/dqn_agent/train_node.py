@@ -11,7 +11,7 @@ pose and calling its reset service; a stall cuts the episode off and begins the 
 With several robots there is one node per robot, in the robot's namespace, all members of one
 ``dqn_agent.fleet.Fleet``: a node pairs its robot's frames and hands them to the fleet, which
 decides for the robots together; a robot whose resets go unanswered ``STALLS_TO_LEAVE``
-times in a row leaves the fleet.
+times in a row leaves the fleet, and rejoins it with its next frame.
 """
 
 from dataclasses import dataclass
@@ -172,6 +172,10 @@ class DqnTrainNode(LockstepController):
         if not self.started:
             return  # a frame from before our first reset: only its stamp matters
         self._stalls = 0
+        if self not in self.fleet.active:
+            self._current_track = None  # a restarted simulator has its own
+            self.fleet.rejoin(self)  # this frame only says it is back: a reset follows
+            return
         self.fleet.offer(self, frame.state, frame.measurement, frame.ground_truth)
 
     # --- episodes -----------------------------------------------------------------------

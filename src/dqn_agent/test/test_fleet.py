@@ -1,4 +1,4 @@
-"""The fleet: robots decided for together, a robot leaving, the stop when too few are left."""
+"""The fleet: robots decided for together, leaving and rejoining, the stop when too few left."""
 
 from types import SimpleNamespace
 
@@ -27,6 +27,9 @@ class Robot:
 
     def publish_command(self, linear_x: float, angular_z: float) -> None:
         self.commands += 1
+
+    def forget_last_frame(self) -> None:
+        self.forgot = True
 
 
 @pytest.fixture
@@ -81,7 +84,14 @@ def test_a_robot_that_leaves_is_not_waited_for_and_too_few_stop_the_run(session)
     assert not session.robot_in_episode(2) and session.steps == 2
     assert [robot.commands for robot in robots] == [2, 2, 1]
     fleet.offer(robots[2], state(12), SEEN, None)  # a frame of a robot that left: ignored
-    assert session.steps == 2 and fleet.stop_reason is None
+    assert session.steps == 2 and fleet.stop_reason is None and robots[2].forgot
+    fleet.rejoin(robots[2])  # its graph answers again: a new episode
+    assert fleet.active == robots and robots[2].episodes == 1
+    assert fleet.take_notices() == ['/robot_2 rejoined the fleet; 3 of 3 robots']
+    fleet.leave(robots[2], 'its simulator died again')
+    fleet.handle_departures()
+    assert fleet.take_notices() == [
+        '/robot_2 left the fleet: its simulator died again; 2 of 3 left']
     fleet.leave(robots[1], 'no new frame')
     fleet.handle_departures()
     assert fleet.stop_reason == ('/robot_1 left the fleet: no new frame; fewer than '

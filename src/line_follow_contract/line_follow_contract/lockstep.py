@@ -72,6 +72,10 @@ class LockstepController(Node):
         """Return the stamp of the last frame accepted (None: none since the start or reset)."""
         return self._last_stamp_ns
 
+    def forget_last_frame(self) -> None:
+        """Take the next frame as new whatever its stamp (its simulator may have restarted)."""
+        self._last_stamp_ns = None
+
     def accept_frame(self, stamp_ns: int) -> bool:
         """Tell whether a frame is new (not the last one answered); a new one re-arms the timer."""
         if stamp_ns == self._last_stamp_ns:
