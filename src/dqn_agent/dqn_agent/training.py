@@ -17,7 +17,8 @@ forward pass. Steps, the replay ratio, checkpoints and evaluations count every r
 
 Every ``eval_interval`` steps a held-out evaluation (``dqn_agent.held_out``) drives a snapshot
 of the policy one lap of each ``eval_tracks`` track in a child process; its rows go to
-``eval.csv`` (``held_out.EVAL_CSV_COLUMNS``) and the best evaluation's snapshot is ``best.pt``.
+``eval.csv`` (``held_out.EVAL_CSV_COLUMNS``) and the best evaluation's snapshot is ``best.pt``
+(the bookkeeping is ``dqn_agent.held_out_rounds.HeldOutRounds``).
 """
 
 from collections import deque
@@ -35,9 +36,11 @@ import numpy as np
 from .agent import DqnAgent, resolve_device
 from .checkpoint import check_compatible, CheckpointError, load_checkpoint, save_checkpoint
 from .config import DqnConfig, saved_config
-from .held_out import EvaluationRound, HeldOutEvaluator
+from .held_out import EvaluationRound
+from .held_out_rounds import HeldOutRounds
 from .policy_health import Health, HEALTH_WINDOW, judge_health
 from .reward import EpisodeRules
+from .robot_episodes import Episode, episode_seed, note_ground_truth, RobotFrame, RobotState
 from .run_dir import BEST_CHECKPOINT, LAST_CHECKPOINT, open_run_dir
 from .run_log import RunLog
 
@@ -89,44 +92,6 @@ class Progress:
     evaluation: str = ''
 
 
-@dataclass
-class _Episode:
-    """Running totals of the episode in progress."""
-
-    steps: int = 0
-    reward: float = 0.0
-    forward_actions: int = 0
-    progress_m: float = math.nan
-    laps: float = math.nan
-
-
-@dataclass(frozen=True)
-class RobotFrame:
-    """One robot's frame for ``on_frames``: its DQN state, line measurement, ground truth."""
-
-    robot: int
-    state: np.ndarray
-    measurement: Any
-    ground_truth: Any | None = None
-
-
-@dataclass
-class _Robot:
-    """What the session keeps per robot: its rules, running episode, last action, plans."""
-
-    rules: EpisodeRules
-    episode: _Episode | None = None
-    last_action: int = -1
-    episodes: int = 0
-
-
-def episode_seed(config: DqnConfig, episode: int, robot: int = 0) -> int:
-    """Return the reset seed of a robot's ``episode``: a fixed function of the run seed."""
-    entropy = [config.seed, 3, episode] + ([robot] if robot else [])
-    # 31 bits: the simulator takes seeds as non-negative int32 ROS parameters.
-    return int(np.random.SeedSequence(entropy).generate_state(1)[0] >> 1)
-
-
 class TrainingSession:
     """
     Reward, episode bookkeeping, logging and checkpoints around a DqnAgent.
@@ -142,9 +107,9 @@ class TrainingSession:
         self.config = config
         self.run_dir = open_run_dir(run_dir, resume)
         self.actions: tuple[Action, ...] = tuple(action_set(config.action_set))
-        self._robots = [_Robot(EpisodeRules(config.reward, self.actions,
-                                            config.max_episode_steps,
-                                            config.lost_line_patience))
+        self._robots = [RobotState(EpisodeRules(config.reward, self.actions,
+                                                config.max_episode_steps,
+                                                config.lost_line_patience))
                         for _ in range(config.robots)]
         self._clock = clock
         self.agent = DqnAgent(config, len(self.actions),
@@ -157,10 +122,7 @@ class TrainingSession:
         self._recent: deque[tuple[float, float, float]] = deque(maxlen=HEALTH_WINDOW)
         self._best_average = -math.inf
         self._wall_offset = 0.0
-        self._evaluations = 0
-        self._best_score: tuple[float, float] | None = None
-        self.first_all_lapped: tuple[int, float] | None = None
-        self.last_evaluation: EvaluationRound | None = None
+        self._held_out = HeldOutRounds(self.run_dir / EVAL_DIR, config)
         self._notices: list[str] = []
         if resume:
             try:
@@ -173,15 +135,9 @@ class TrainingSession:
                                                              maxlen=30)
         self._next_checkpoint = config.checkpoint_interval * (
             self.steps // config.checkpoint_interval + 1)
-        self._evaluator = None
-        if config.eval_interval:
-            self._evaluator = HeldOutEvaluator(self.run_dir / EVAL_DIR, config.eval_tracks,
-                                               config.eval_max_steps)
-            self._evaluator.directory.mkdir(exist_ok=True)
-            self._next_evaluation = config.eval_interval * (
-                self.steps // config.eval_interval + 1)
+        self._held_out.schedule(self.steps)
         self._log = RunLog(self.run_dir, self.episodes,
-                           self._evaluations if self._evaluator is not None else None,
+                           self._held_out.count if config.eval_interval else None,
                            tensorboard, purge_step=self.steps if resume else None,
                            robots=config.robots)
 
@@ -258,8 +214,8 @@ class TrainingSession:
         progress_m = None if ground_truth is None else ground_truth.progress_m
         stream, robot = frame.robot, self._robots[frame.robot]
         if robot.episode is None:
-            robot.episode = _Episode()
-            self._note_ground_truth(robot.episode, ground_truth)
+            robot.episode = Episode()
+            note_ground_truth(robot.episode, ground_truth)
             robot.rules.start_episode(progress_m)
             return None, self.agent.observe(frame.state, stream=stream)
         episode = robot.episode
@@ -268,7 +224,7 @@ class TrainingSession:
         outcome = robot.rules.judge(robot.last_action, float(frame.measurement.error_px),
                                     bool(frame.measurement.seen), episode.steps, progress_m)
         episode.reward += outcome.reward
-        self._note_ground_truth(episode, ground_truth)
+        note_ground_truth(episode, ground_truth)
         return outcome, self.agent.observe(
             frame.state, (outcome.reward, outcome.terminated, outcome.truncated), stream)
 
@@ -277,10 +233,9 @@ class TrainingSession:
         if self.steps >= self._next_checkpoint:
             self._next_checkpoint += self.config.checkpoint_interval
             self.save()
-        if self._evaluator is not None:
-            if self.steps >= self._next_evaluation:
-                self._next_evaluation += self.config.eval_interval
-                self._start_evaluation()
+        notice = self._held_out.start_when_due(self.steps, self.wall_time_s, self._payload)
+        if notice:
+            self._notices.append(notice)
 
     def abort_episode(self, reason: str = 'cut off', robot: int = 0) -> None:
         """
@@ -294,16 +249,10 @@ class TrainingSession:
         self._log.cut_off(self.episodes, reason, self.steps)
         self._finish_episode(robot, False, False)
 
-    def _command(self, robot: _Robot, action: int) -> Decision:
+    def _command(self, robot: RobotState, action: int) -> Decision:
         robot.last_action = action
         chosen = self.actions[action]
         return Decision(action, chosen.linear_x, chosen.angular_z, False)
-
-    @staticmethod
-    def _note_ground_truth(episode: _Episode, ground_truth: Any | None) -> None:
-        if ground_truth is not None:
-            episode.progress_m = float(ground_truth.progress_m)
-            episode.laps = float(ground_truth.laps)
 
     def _finish_episode(self, index: int, terminated: bool, truncated: bool) -> None:
         robot = self._robots[index]
@@ -352,7 +301,18 @@ class TrainingSession:
     @property
     def evaluating(self) -> int | None:
         """Return the step of the held-out evaluation still running, or None."""
-        return self._evaluator.running_step if self._evaluator is not None else None
+        evaluator = self._held_out.evaluator
+        return evaluator.running_step if evaluator is not None else None
+
+    @property
+    def last_evaluation(self) -> EvaluationRound | None:
+        """Return the latest held-out evaluation logged, or None."""
+        return self._held_out.last
+
+    @property
+    def first_all_lapped(self) -> tuple[int, float] | None:
+        """Return (steps, wall time) of the first evaluation with every track lapped."""
+        return self._held_out.first_all_lapped
 
     def finish_evaluation(self, timeout_s: float = FINAL_EVALUATION_TIMEOUT_S) -> None:
         """Wait (up to ``timeout_s``) for the running evaluation and log it (end of a run)."""
@@ -363,43 +323,11 @@ class TrainingSession:
         notices, self._notices = self._notices, []
         return notices
 
-    def _start_evaluation(self) -> None:
-        """Snapshot the acting network and evaluate it, unless an evaluation still runs."""
-        if self._evaluator.busy:
-            self._notices.append(f'held-out evaluation at step {self.steps:,} skipped: the '
-                                 'one before is still running (raise eval_interval)')
-            return
-        snapshot = save_checkpoint(self._evaluator.directory / f'step_{self.steps}.pt',
-                                   self._payload())
-        self._evaluator.start(self._evaluations, self.steps, self.wall_time_s, snapshot)
-        self._evaluations += 1
-
     def _collect_evaluation(self, timeout_s: float = 0.0) -> None:
         """Log a finished evaluation; keep its snapshot as best.pt when it ranks first."""
-        if self._evaluator is None:
-            return
-        try:
-            finished = self._evaluator.poll(timeout_s)
-        except RuntimeError as error:
-            self._notices.append(f'warning: {error}')
-            return
-        if finished is None:
-            return
-        result, snapshot = finished
-        self.last_evaluation = result
-        self._log.evaluation(result)
-        notice = result.summary()
-        if self._best_score is None or result.score > self._best_score:
-            self._best_score = result.score
-            os.replace(snapshot, self.run_dir / BEST_CHECKPOINT)
-            notice += ' (best so far: best.pt)'
-        else:
-            snapshot.unlink()
-        if result.all_lapped and self.first_all_lapped is None:
-            self.first_all_lapped = (result.total_steps, result.wall_time_s)
-            notice += (f'; first evaluation with every held-out track lapped: step '
-                       f'{result.total_steps:,}, {result.wall_time_s / 60:.1f} min of training')
-        self._notices.append(notice)
+        notice = self._held_out.collect(self._log, self.run_dir / BEST_CHECKPOINT, timeout_s)
+        if notice:
+            self._notices.append(notice)
 
     @property
     def health(self) -> Health:
@@ -415,7 +343,7 @@ class TrainingSession:
         """
         payload = self._payload()
         path = save_checkpoint(self.run_dir / LAST_CHECKPOINT, payload)
-        if (self._evaluator is None and len(self._rewards) >= HEALTH_WINDOW
+        if (not self.config.eval_interval and len(self._rewards) >= HEALTH_WINDOW
                 and self.average_reward > self._best_average):
             self._best_average = self.average_reward
             payload['session']['best_average'] = self._best_average
@@ -438,12 +366,7 @@ class TrainingSession:
                 'recent': [list(item) for item in self._recent],
                 'best_average': self._best_average,
                 'wall_time_s': self.wall_time_s,
-                'evaluation': {
-                    'count': self._evaluations,
-                    'best_score': None if self._best_score is None else list(self._best_score),
-                    'first_all_lapped': (None if self.first_all_lapped is None
-                                         else list(self.first_all_lapped)),
-                },
+                'evaluation': self._held_out.state(),
             },
         }
 
@@ -472,20 +395,12 @@ class TrainingSession:
             self._recent.extend(tuple(item) for item in session['recent'])
             self._best_average = float(session['best_average'])
             self._wall_offset = float(session['wall_time_s'])
-            evaluation = session.get('evaluation', {})
-            # An evaluation still running at the checkpoint is lost with its process.
-            self._evaluations = int(evaluation.get('count', 0))
-            if evaluation.get('best_score') is not None:
-                self._best_score = tuple(float(value) for value in evaluation['best_score'])
-            if evaluation.get('first_all_lapped') is not None:
-                steps, wall_time = evaluation['first_all_lapped']
-                self.first_all_lapped = (int(steps), float(wall_time))
+            self._held_out.restore(session.get('evaluation', {}))
         except (KeyError, TypeError, ValueError, RuntimeError) as error:
             raise CheckpointError(f'checkpoint {path} cannot be resumed: {error}') from None
 
     def close(self) -> None:
         """Stop the learner and a running evaluation, flush the logs (``save()`` saves)."""
-        if self._evaluator is not None:
-            self._evaluator.close()
+        self._held_out.close()
         self.agent.close()
         self._log.close()

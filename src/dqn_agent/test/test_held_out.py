@@ -102,7 +102,7 @@ def test_best_pt_follows_laps_first_then_rmse_and_survives_a_resume(tmp_path):
               [outcome(0, 5.0, 'a'), outcome(0, 5.0, 'b')],     # no lap: not best
               [outcome(1, 30.0, 'a'), outcome(1, 30.0, 'b')]]   # every track lapped: best
     session = TrainingSession(config, run)
-    session._evaluator = ScriptedEvaluator(session._evaluator.directory, script[:3])
+    session._held_out.evaluator = ScriptedEvaluator(session._held_out.directory, script[:3])
     best_steps = []
     try:
         toy = ToyLine(2)
@@ -117,7 +117,7 @@ def test_best_pt_follows_laps_first_then_rmse_and_survives_a_resume(tmp_path):
     assert best_steps == [30, 60, 60]
     assert not (run / 'eval' / 'step_90.pt').exists()
     resumed = TrainingSession(config, run, resume=True)
-    resumed._evaluator = ScriptedEvaluator(resumed._evaluator.directory, script[3:])
+    resumed._held_out.evaluator = ScriptedEvaluator(resumed._held_out.directory, script[3:])
     try:
         train_until(resumed, ToyLine(3), 120)
         resumed._collect_evaluation()

@@ -1,0 +1,61 @@
+"""
+Per-robot episode state of a ``TrainingSession``: frames in, running totals, reset seeds.
+
+Each robot of a run has its own ``EpisodeRules``, running ``Episode``, last action and
+episode count; ``episode_seed`` gives robot r's k-th reset seed (robot 0's are those of a
+one-robot run).
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Any
+
+import numpy as np
+
+from .config import DqnConfig
+from .reward import EpisodeRules
+
+
+@dataclass
+class Episode:
+    """Running totals of the episode in progress."""
+
+    steps: int = 0
+    reward: float = 0.0
+    forward_actions: int = 0
+    progress_m: float = math.nan
+    laps: float = math.nan
+
+
+@dataclass(frozen=True)
+class RobotFrame:
+    """One robot's frame for ``on_frames``: its DQN state, line measurement, ground truth."""
+
+    robot: int
+    state: np.ndarray
+    measurement: Any
+    ground_truth: Any | None = None
+
+
+@dataclass
+class RobotState:
+    """What the session keeps per robot: its rules, running episode, last action, plans."""
+
+    rules: EpisodeRules
+    episode: Episode | None = None
+    last_action: int = -1
+    episodes: int = 0
+
+
+def episode_seed(config: DqnConfig, episode: int, robot: int = 0) -> int:
+    """Return the reset seed of a robot's ``episode``: a fixed function of the run seed."""
+    entropy = [config.seed, 3, episode] + ([robot] if robot else [])
+    # 31 bits: the simulator takes seeds as non-negative int32 ROS parameters.
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0] >> 1)
+
+
+def note_ground_truth(episode: Episode, ground_truth: Any | None) -> None:
+    """Keep the ground truth's progress and laps as the episode's latest."""
+    if ground_truth is not None:
+        episode.progress_m = float(ground_truth.progress_m)
+        episode.laps = float(ground_truth.laps)
