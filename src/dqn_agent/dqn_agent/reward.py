@@ -91,30 +91,30 @@ def _blend(action: Action, forward_reward: float, turn_reward: float) -> float:
     return (1.0 - weight) * forward_reward + weight * turn_reward
 
 
-def paper_reward(prev_action: Action, error_px: float, seen: bool,
-                 advance_m: float = math.nan) -> float:
-    """Table 2 of the paper as written (it reads the image only: ``advance_m`` is unused)."""
+def _table2_reward(prev_action: Action, error_px: float, seen: bool, corrected: bool) -> float:
+    """Table 2, as written or ``corrected`` (turns pay in the 80-220 px bands only toward)."""
     if episode_terminated(error_px, seen):
         return TERMINAL_REWARD
     error = abs(error_px)
     if error <= 80.0:
         return _blend(prev_action, 1.0, -0.5)
-    if error <= 120.0:
-        return 0.5
-    return _blend(prev_action, -1.0, 0.5)
+    if not corrected:
+        return 0.5 if error <= 120.0 else _blend(prev_action, -1.0, 0.5)
+    turn_reward = 0.5 if turns_toward_line(prev_action, error_px) else -1.0
+    forward_reward = 0.5 if error <= 120.0 else -1.0
+    return _blend(prev_action, forward_reward, turn_reward)
+
+
+def paper_reward(prev_action: Action, error_px: float, seen: bool,
+                 advance_m: float = math.nan) -> float:
+    """Table 2 of the paper as written (it reads the image only: ``advance_m`` is unused)."""
+    return _table2_reward(prev_action, error_px, seen, corrected=False)
 
 
 def corrected_reward(prev_action: Action, error_px: float, seen: bool,
                      advance_m: float = math.nan) -> float:
     """Table 2 with turns rewarded (+0.5) only toward the line; a turn away costs -1."""
-    if episode_terminated(error_px, seen):
-        return TERMINAL_REWARD
-    error = abs(error_px)
-    if error <= 80.0:
-        return _blend(prev_action, 1.0, -0.5)
-    turn_reward = 0.5 if turns_toward_line(prev_action, error_px) else -1.0
-    forward_reward = 0.5 if error <= 120.0 else -1.0
-    return _blend(prev_action, forward_reward, turn_reward)
+    return _table2_reward(prev_action, error_px, seen, corrected=True)
 
 
 def _accuracy(error_px: float) -> float:
