@@ -14,11 +14,6 @@ PARTS = ('randomize_line_width', 'randomize_floor', 'randomize_lighting', 'rando
          'randomize_motion')
 
 
-@pytest.fixture(scope='module')
-def track():
-    return builtin_track('default')
-
-
 def test_shade_floor_maps_line_and_floor_levels_into_their_ranges():
     image = np.array([[LINE_GREY, FLOOR_GREY]], dtype=np.uint8)
     low_line, high_line = floor_appearance.LINE_SHADE_RANGE

@@ -7,28 +7,21 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.vns_follower_node import VnsFollowerNode
 from line_follow_contract.message_codecs import encode_line_error
+from line_follow_contract.testing import parameter_overrides, PeerGraph
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-TIMEOUT_S = 10.0
+# rclpy's default context is up for the whole module (see conftest.py).
+pytestmark = pytest.mark.usefixtures('rclpy_per_module')
 
 
-class Graph:
+class Graph(PeerGraph):
     """A VnsFollowerNode and a peer that sends it errors and records its commands."""
 
     def __init__(self, **parameters):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
-        self.node = VnsFollowerNode(context=self.context, parameter_overrides=overrides)
-        self.peer = rclpy.create_node('vns_follower_test_peer', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.executor.add_node(self.peer)
+        self.node = VnsFollowerNode(parameter_overrides=parameter_overrides(parameters))
+        super().__init__(self.node, 'vns_follower_test_peer')
         self.commands = []
         self.peer.create_subscription(Twist, '/cmd_vel', self.commands.append, 10)
         self.publishers = {topic: self.peer.create_publisher(PointStamped, topic, 10)
@@ -41,14 +34,6 @@ class Graph:
         self.resets += 1
         response.success = True
         return response
-
-    def spin_until(self, condition, what, timeout=TIMEOUT_S):
-        """Spin both nodes until ``condition`` holds."""
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                raise TimeoutError(what)
-            self.executor.spin_once(timeout_sec=0.02)
 
     def spin_for(self, seconds):
         """Spin both nodes for ``seconds``."""
@@ -66,11 +51,9 @@ class Graph:
         return self.commands[-1]
 
     def close(self):
-        """Destroy both nodes and the context."""
-        self.executor.shutdown()
+        """Destroy both nodes."""
+        super().close()
         self.node.destroy_node()
-        self.peer.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 def error_message(error_px: float, sec: int, seen: bool = True) -> PointStamped:
@@ -159,10 +142,5 @@ def test_zero_twist_on_stop(graph):
 
 @pytest.mark.parametrize('name, value', [('mode', 'fast'), ('feature', 'area')])
 def test_bad_choices_are_rejected_by_name(name, value):
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        with pytest.raises(ValueError, match=f'{name}={value!r} is not one of'):
-            VnsFollowerNode(context=context, parameter_overrides=[Parameter(name, value=value)])
-    finally:
-        rclpy.shutdown(context=context)
+    with pytest.raises(ValueError, match=f'{name}={value!r} is not one of'):
+        VnsFollowerNode(parameter_overrides=parameter_overrides({name: value}))
