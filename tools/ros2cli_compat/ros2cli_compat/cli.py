@@ -15,6 +15,7 @@ from types import ModuleType
 from typing import Any, Dict, List, Optional, Sequence, Union
 
 from ros2cli_compat.api.node import end_command
+from ros2cli_compat.api.options import add_switches
 from ros2cli_compat.real_ros2 import defer_to_other_ros2
 
 # command -> (help, the verb module for a command without verbs, or {verb: verb module})
@@ -38,7 +39,7 @@ COMMANDS: Dict[str, tuple] = {
     'wtf': ('Use `wtf` as alias to `doctor`', 'doctor'),
 }
 
-# Options of a command itself, before its verb (ros2topic's and ros2service's).
+# The switches of a command itself, before its verb (ros2topic's and ros2service's).
 COMMAND_OPTIONS: Dict[str, tuple] = {
     'service': (('--include-hidden-services', 'Consider hidden services as well'),),
     'topic': (('--include-hidden-topics', 'Consider hidden topics as well'),),
@@ -102,8 +103,7 @@ def build_parser(argv: Sequence[str]) -> tuple:
         if isinstance(verbs, str):
             _add_verb(command_parser, _verb_module(verbs))
             continue
-        for option, option_help in COMMAND_OPTIONS.get(command, ()):
-            command_parser.add_argument(option, action='store_true', help=option_help)
+        add_switches(command_parser, *COMMAND_OPTIONS.get(command, ()))
         modules = {verb: _verb_module(module_name) for verb, module_name in verbs.items()}
         verb_parsers = _add_subcommands(command_parser, '_verb', f'ros2 {command}', {
             verb: _summary(module) for verb, module in modules.items()})

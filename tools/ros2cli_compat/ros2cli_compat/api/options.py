@@ -2,7 +2,9 @@
 
 import argparse
 import sys
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Tuple
+
+_MESSAGE_TYPE_HELP = "Type of the ROS message (e.g. 'std_msgs/msg/String')"
 
 
 def _number(text: str, parse: Callable[[str], Any], is_valid: Callable[[Any], bool],
@@ -53,6 +55,38 @@ def compile_filter(expression: Optional[str]) -> Optional[Callable[[Any], bool]]
                 f"Filter expression '{expression}' failed: {type(error).__name__}: {error}"
             ) from None
     return matches
+
+
+def add_switches(parser: Any, *switches: Tuple[str, ...]) -> None:
+    """
+    Add a ``store_true`` option to ``parser`` (or a group) for each switch, in order.
+
+    :param switches: each its option strings, then its help, e.g. ``('--raw', '-r', 'Raw')``.
+    """
+    for *option_strings, help_text in switches:
+        parser.add_argument(*option_strings, action='store_true', help=help_text)
+
+
+def add_topic_name_argument(parser: argparse.ArgumentParser, purpose: str) -> None:
+    """Add ros2topic's positional ``topic_name``: the topic to ``purpose`` (``'listen to'``)."""
+    parser.add_argument('topic_name', help=f"Name of the ROS topic to {purpose} (e.g. '/chatter')")
+
+
+def add_message_type_argument(parser: argparse.ArgumentParser, optional: bool = False) -> None:
+    """Add the positional ``message_type``; an ``optional`` one is taken from the graph."""
+    if optional:
+        parser.add_argument(
+            'message_type', nargs='?',
+            help=f'{_MESSAGE_TYPE_HELP}; without it the type is taken from the graph')
+    else:
+        parser.add_argument('message_type', help=_MESSAGE_TYPE_HELP)
+
+
+def add_window_argument(parser: argparse.ArgumentParser, parse: Callable[[str], int],
+                        default: int, description: str, **options: Any) -> None:
+    """Add ``--window``/``-w``: ``description`` with ``(default: N)`` is its help."""
+    parser.add_argument('--window', '-w', type=parse, default=default,
+                        help=f'{description} (default: {default})', **options)
 
 
 def add_values_argument(parser: argparse.ArgumentParser, filled: str, example: str) -> None:

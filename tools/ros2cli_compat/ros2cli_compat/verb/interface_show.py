@@ -5,6 +5,7 @@ import sys
 from typing import Optional
 
 from ros2cli_compat.api.interface_files import definition_lines
+from ros2cli_compat.api.options import add_switches
 
 
 class _TypeOrStdin(argparse.Action):
@@ -22,12 +23,10 @@ class _TypeOrStdin(argparse.Action):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 interface show``."""
-    comments = parser.add_mutually_exclusive_group()
-    comments.add_argument(
-        '--all-comments', action='store_true',
-        help='Show all comments, including for nested interface definitions')
-    comments.add_argument(
-        '--no-comments', action='store_true', help='Show no comments or whitespace')
+    add_switches(
+        parser.add_mutually_exclusive_group(),
+        ('--all-comments', 'Show all comments, including for nested interface definitions'),
+        ('--no-comments', 'Show no comments or whitespace'))
     parser.add_argument(
         'type', action=_TypeOrStdin,
         help="Show an interface definition (e.g. 'example_interfaces/msg/String'). Passing '-' "

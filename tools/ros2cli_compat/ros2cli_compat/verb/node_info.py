@@ -7,15 +7,15 @@ from typing import Optional
 from ros2cli_compat.api.graph import (get_absolute_node_name, get_node_endpoints,
                                       get_node_names, wait_for_node)
 from ros2cli_compat.api.node import add_node_arguments, DirectNode
+from ros2cli_compat.api.options import add_switches
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 node info``."""
     add_node_arguments(parser)
     parser.add_argument('node_name', help='Fully qualified node name to request information with')
-    parser.add_argument(
-        '--include-hidden', action='store_true',
-        help='Display hidden topics, services, and actions as well')
+    add_switches(
+        parser, ('--include-hidden', 'Display hidden topics, services, and actions as well'))
 
 
 def _print_section(title: str, names_and_types: list) -> None:

@@ -3,6 +3,7 @@
 import argparse
 import sys
 
+from ros2cli_compat.api.options import add_switches
 from ros2cli_compat.api.parameters import (add_target_node_arguments, parameters_from_file,
                                            result_line, set_parameters, target_node)
 
@@ -11,9 +12,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 param load``."""
     add_target_node_arguments(parser)
     parser.add_argument('parameter_file', help='Parameter file')
-    parser.add_argument(
-        '--use-wildcard', action='store_true',
-        help="Load parameters in the '/**' namespace into the node")
+    add_switches(
+        parser, ('--use-wildcard', "Load parameters in the '/**' namespace into the node"))
 
 
 def main(args: argparse.Namespace) -> None:

@@ -8,7 +8,7 @@ from typing import Optional
 from ros2cli_compat.api.graph import wait_for_topic
 from ros2cli_compat.api.node import add_direct_node_arguments, DirectNode
 from ros2cli_compat.api.node import spin_with_reports
-from ros2cli_compat.api.options import positive_int
+from ros2cli_compat.api.options import add_window_argument, positive_int
 
 DEFAULT_WINDOW_SIZE = 100
 # ros2topic's units: the bandwidth picks one, and the message sizes are shown in the same.
@@ -48,10 +48,9 @@ class BandwidthMeter:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 topic bw``."""
     parser.add_argument('topic', help='Topic name to monitor for bandwidth utilization')
-    parser.add_argument(
-        '--window', '-w', type=positive_int, default=DEFAULT_WINDOW_SIZE, metavar='WINDOW',
-        help='maximum window size, in # of messages, for calculating rate '
-             f'(default: {DEFAULT_WINDOW_SIZE})')
+    add_window_argument(parser, positive_int, DEFAULT_WINDOW_SIZE,
+                        'maximum window size, in # of messages, for calculating rate',
+                        metavar='WINDOW')
     add_direct_node_arguments(parser)
 
 

@@ -7,7 +7,7 @@ from typing import Optional
 
 from ros2cli_compat.api.graph import wait_for_topic
 from ros2cli_compat.api.node import DirectNode, spin_with_reports
-from ros2cli_compat.api.options import non_negative_int
+from ros2cli_compat.api.options import add_window_argument, non_negative_int
 
 DEFAULT_WINDOW_SIZE = 10000
 
@@ -58,10 +58,8 @@ class DelayMeter:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 topic delay``."""
     parser.add_argument('topic', help='Topic name to be calcurated the delay')
-    parser.add_argument(
-        '--window', '-w', type=non_negative_int, default=DEFAULT_WINDOW_SIZE,
-        help=f'window size, in # of messages, for calculating rate, string to '
-             f'(default: {DEFAULT_WINDOW_SIZE})')
+    add_window_argument(parser, non_negative_int, DEFAULT_WINDOW_SIZE,
+                        'window size, in # of messages, for calculating rate, string to')
 
 
 def main(args: argparse.Namespace) -> Optional[str]:

@@ -9,7 +9,9 @@ from ros2cli_compat.api.convert import message_to_csv, message_to_yaml
 from ros2cli_compat.api.graph import expand_topic_name, get_msg_class
 from ros2cli_compat.api.interfaces import get_message
 from ros2cli_compat.api.node import add_node_arguments, DirectNode
-from ros2cli_compat.api.options import compile_filter, non_negative_int, positive_float
+from ros2cli_compat.api.options import (add_message_type_argument, add_switches,
+                                        add_topic_name_argument, compile_filter,
+                                        non_negative_int, positive_float)
 from ros2cli_compat.api.qos import add_qos_arguments, choose_qos
 import yaml
 
@@ -20,51 +22,40 @@ SPIN_PERIOD_S = 0.5
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 topic echo``."""
     add_node_arguments(parser)
-    parser.add_argument('topic_name', help="Name of the ROS topic to listen to (e.g. '/chatter')")
-    parser.add_argument(
-        'message_type', nargs='?',
-        help="Type of the ROS message (e.g. 'std_msgs/msg/String'); without it the type is "
-             'taken from the graph')
+    add_topic_name_argument(parser, 'listen to')
+    add_message_type_argument(parser, optional=True)
     add_qos_arguments(parser, 'subscribe', 'sensor_data')
-    parser.add_argument(
-        '--csv', action='store_true',
-        help='Output all recursive fields separated by commas (e.g. for plotting)')
+    add_switches(
+        parser, ('--csv', 'Output all recursive fields separated by commas (e.g. for plotting)'))
     parser.add_argument(
         '--field', default=None,
         help="Echo a selected field of a message. Use '.' to select sub-fields (e.g. "
              "'ros2 topic echo /odom --field pose.pose.position')")
-    parser.add_argument(
-        '--full-length', '-f', action='store_true',
-        help='Output all elements for arrays, bytes, and string with a length > '
-             "'--truncate-length', by default they are truncated after '--truncate-length' "
-             "elements with '...'")
+    add_switches(
+        parser, ('--full-length', '-f',
+                 'Output all elements for arrays, bytes, and string with a length > '
+                 "'--truncate-length', by default they are truncated after "
+                 "'--truncate-length' elements with '...'"))
     parser.add_argument(
         '--truncate-length', '-l', type=non_negative_int, default=DEFAULT_TRUNCATE_LENGTH,
         help=f'The length to truncate arrays, bytes, and string to '
              f'(default: {DEFAULT_TRUNCATE_LENGTH})')
-    parser.add_argument(
-        '--no-arr', action='store_true', help="Don't print array fields of messages")
-    parser.add_argument(
-        '--no-str', action='store_true', help="Don't print string fields of messages")
-    parser.add_argument(
-        '--flow-style', action='store_true',
-        help='Print collections in the flow style (not available with csv format)')
-    parser.add_argument(
-        '--no-lost-messages', action='store_true', help="Don't report when a message is lost")
-    parser.add_argument(
-        '--raw', action='store_true', help='Echo the raw binary representation')
+    add_switches(
+        parser,
+        ('--no-arr', "Don't print array fields of messages"),
+        ('--no-str', "Don't print string fields of messages"),
+        ('--flow-style', 'Print collections in the flow style (not available with csv format)'),
+        ('--no-lost-messages', "Don't report when a message is lost"),
+        ('--raw', 'Echo the raw binary representation'))
     parser.add_argument(
         '--filter', dest='filter_expr',
         help='Python expression to filter messages that are printed. Expression can use '
              'Python builtins as well as m (the message).')
-    parser.add_argument(
-        '--once', action='store_true', help='Print the first message received and then exit.')
+    add_switches(parser, ('--once', 'Print the first message received and then exit.'))
     parser.add_argument(
         '--timeout', metavar='N', type=positive_float, default=None,
         help='Set a timeout in seconds for waiting')
-    parser.add_argument(
-        '--include-message-info', '-i', action='store_true',
-        help='Shows the associated message info.')
+    add_switches(parser, ('--include-message-info', '-i', 'Shows the associated message info.'))
 
 
 def parse_field_path(field: Optional[str]) -> Optional[List[str]]:

@@ -8,7 +8,8 @@ from typing import Optional
 
 from ros2cli_compat.api.graph import wait_for_topic
 from ros2cli_compat.api.node import add_direct_node_arguments, DirectNode
-from ros2cli_compat.api.options import compile_filter, positive_int
+from ros2cli_compat.api.options import (add_topic_name_argument, add_window_argument,
+                                        compile_filter, positive_int)
 
 DEFAULT_WINDOW_SIZE = 10000
 REPORT_PERIOD_NS = 1_000_000_000
@@ -85,12 +86,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'receiving rate on subscription, which might be affected by platform resources and '
         "QoS configuration, and may not exactly match the publisher's rate.")
     add_direct_node_arguments(parser)
-    parser.add_argument('topic_name', help="Name of the ROS topic to listen to (e.g. '/chatter')")
-    parser.add_argument(
-        '--window', '-w', dest='window_size', type=positive_int, default=DEFAULT_WINDOW_SIZE,
-        metavar='WINDOW',
-        help=f'window size, in # of messages, for calculating rate '
-             f'(default: {DEFAULT_WINDOW_SIZE})')
+    add_topic_name_argument(parser, 'listen to')
+    add_window_argument(parser, positive_int, DEFAULT_WINDOW_SIZE,
+                        'window size, in # of messages, for calculating rate',
+                        dest='window_size', metavar='WINDOW')
     parser.add_argument(
         '--filter', dest='filter_expr', default=None, metavar='EXPR',
         help='only measure messages matching the specified Python expression')

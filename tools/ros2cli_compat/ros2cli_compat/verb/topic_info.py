@@ -5,12 +5,13 @@ from typing import Optional
 
 from ros2cli_compat.api.graph import expand_topic_name, find_topic_types
 from ros2cli_compat.api.node import add_node_arguments, DirectNode
+from ros2cli_compat.api.options import add_topic_name_argument
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 topic info``."""
     add_node_arguments(parser)
-    parser.add_argument('topic_name', help="Name of the ROS topic to get info (e.g. '/chatter')")
+    add_topic_name_argument(parser, 'get info')
     parser.add_argument(
         '--verbose', '-v', action='store_true',
         help='Prints detailed information like the node name, node namespace, topic type, '

@@ -7,7 +7,8 @@ from typing import Any, Optional
 from ros2cli_compat.api.graph import expand_topic_name
 from ros2cli_compat.api.interfaces import get_message
 from ros2cli_compat.api.node import add_direct_node_arguments, DirectNode
-from ros2cli_compat.api.options import (add_stdin_argument, add_values_argument,
+from ros2cli_compat.api.options import (add_message_type_argument, add_stdin_argument,
+                                        add_topic_name_argument, add_values_argument,
                                         non_negative_int, positive_float, values_text)
 from ros2cli_compat.api.qos import add_qos_arguments, qos_profile_from_args
 from ros2cli_compat.api.set_message import fill_message_from_yaml
@@ -20,9 +21,8 @@ WAIT_LOG_PERIOD_S = 1.0
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the arguments of ``ros2 topic pub``."""
     add_direct_node_arguments(parser)
-    parser.add_argument('topic_name', help="Name of the ROS topic to publish to (e.g. '/chatter')")
-    parser.add_argument(
-        'message_type', help="Type of the ROS message (e.g. 'std_msgs/msg/String')")
+    add_topic_name_argument(parser, 'publish to')
+    add_message_type_argument(parser)
     add_values_argument(parser, 'message', 'data: Hello World')
     parser.add_argument(
         '-r', '--rate', metavar='N', type=positive_float, default=1.0,
