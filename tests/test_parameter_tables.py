@@ -29,6 +29,8 @@ def test_a_node_declares_the_parameters_of_its_table_only(context, executable, t
         assert own_parameter_names(node) == set(table), executable
         for name, spec in table.items():
             assert node.get_parameter(name).value == spec.default, name
-            assert node.describe_parameter(name).description == spec.full_description, name
+            descriptor = node.describe_parameter(name)
+            assert descriptor.description == spec.description, name
+            assert descriptor.additional_constraints == spec.constraints, name
     finally:
         node.destroy_node()

@@ -171,7 +171,8 @@ def test_parameter_yaml_equals_the_declared_defaults():
         for name, spec in PARAMETERS.items():
             assert node.get_parameter(name).value == spec.default
             descriptor = node.describe_parameters([name])[0]
-            assert descriptor.description == spec.full_description
+            assert descriptor.description == spec.description
+            assert descriptor.additional_constraints == spec.constraints
             if spec.bounds is not None:
                 ranges = descriptor.floating_point_range or descriptor.integer_range
                 assert (ranges[0].from_value, ranges[0].to_value) == pytest.approx(spec.bounds)

@@ -20,8 +20,11 @@ IMPLICIT_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service
 
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    """Return the descriptor of a parameter: description, and the inclusive numeric range."""
-    result = ParameterDescriptor(description=spec.full_description)
+    """Return a parameter's descriptor: description, inclusive numeric range, choices."""
+    # Choices go where ROS 2 keeps constraints that have no field of their own, so `ros2 param
+    # describe` shows them as constraints and the description stays the description.
+    result = ParameterDescriptor(description=spec.description,
+                                 additional_constraints=spec.constraints)
     if spec.bounds is None or isinstance(spec.default, bool):
         return result
     low, high = spec.bounds

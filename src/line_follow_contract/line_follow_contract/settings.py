@@ -40,11 +40,16 @@ class ParameterSpec(NamedTuple):
     choices: Optional[Tuple[str, ...]] = None
 
     @property
+    def constraints(self) -> str:
+        """Return the choices as text (a descriptor's ``additional_constraints``), or ''."""
+        return f'one of: {", ".join(self.choices)}' if self.choices else ''
+
+    @property
     def full_description(self) -> str:
         """Return the description, with the choices appended where there are any."""
         if not self.choices:
             return self.description
-        return f'{self.description} (one of: {", ".join(self.choices)})'
+        return f'{self.description} ({self.constraints})'
 
 
 ParameterTable = Mapping[str, ParameterSpec]

@@ -27,7 +27,7 @@ def make_node(context, overrides=()) -> Node:
                 parameter_overrides=[Parameter(name, value=value) for name, value in overrides])
 
 
-def test_descriptors_carry_the_description_and_the_range_of_numbers_only():
+def test_descriptors_carry_the_description_the_range_of_numbers_and_the_choices():
     table = parameter_table(Example)
     rate, count, mode, enabled = (descriptor(table[name])
                                   for name in ('rate', 'count', 'mode', 'enabled'))
@@ -36,7 +36,9 @@ def test_descriptors_carry_the_description_and_the_range_of_numbers_only():
         1.0, 100.0) and not rate.integer_range
     assert (count.integer_range[0].from_value, count.integer_range[0].to_value,
             count.integer_range[0].step) == (0, 10, 1)
-    assert mode.description == 'a mode (one of: fast, slow)' and not mode.integer_range
+    assert mode.description == 'a mode' and not mode.integer_range
+    assert mode.additional_constraints == 'one of: fast, slow'
+    assert rate.additional_constraints == ''
     assert not enabled.integer_range and not enabled.floating_point_range
 
 
