@@ -23,11 +23,11 @@ dqn_agent:
     frame_stack: 1
     state_size: 84
     action_set: paper
-    reward: progress
+    reward: precision
     max_episode_steps: 1500
-    lost_line_patience: 30
+    lost_line_patience: 0
     random_start: true
-    domain_randomization: true
+    domain_randomization: false
     mirror_augmentation: true
     train_tracks:
     - default

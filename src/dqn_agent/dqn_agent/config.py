@@ -6,14 +6,13 @@ Two presets:
 * ``paper`` reproduces the paper: Table 2 reward, plain DQN with the squared loss of its
   eq. (6), one-step targets, single frames, the three paper actions, the default track only,
   always starting at the track's start pose.
-* ``default`` is the setup measured on this task (see each field's doc): the ``progress``
-  reward (Table 2's structure without its flaws: turns pay only toward the line, accuracy
-  below 80 px pays, and only driving on along the track pays: standing or turning in place
-  costs), a lost line searched for during ``lost_line_patience`` frames instead of ending the
-  episode at once, Double DQN, Huber loss with gradient clipping, 3-step returns, random start
-  poses, both driving directions (reversed tracks and mirrored frames) and several tracks.
+* ``default`` is the setup measured on this task (see each field's doc): the ``precision``
+  reward (Table 2's structure without its two flaws: turns pay only toward the line, and
+  accuracy below 80 px pays), a lost line ends the episode, Double DQN, Huber loss with
+  gradient clipping, 3-step returns, random start poses, both driving directions (reversed
+  tracks and mirrored frames), several tracks, a plain (not randomized) world.
 
-Why ``progress`` is the default reward (``benchmarks/learning_benchmark.py
+Why ``precision`` is the default reward (``benchmarks/learning_benchmark.py
 --reward-alignment``): an agent maximises its reward per step, so we scored the image-moment
 baseline driving with dead bands of 0-120 px on the rectangle error, and behaviours that do
 not drive on (standing still, turning in place), one lap of each evaluation track, under each
@@ -23,7 +22,12 @@ pay most for 30 px (RMSE 30 px, every lap completed). ``precision`` pays 0 for t
 place toward the line, however long (a checkpoint parked on seed:1002 that way): a parked
 robot scores 0.000 per step, above the 120 px dead band's -0.091. Under ``progress`` it
 scores -0.250 (turning in place less), below every dead band that drives, even 120 px
-(-0.135); the four tracks, 2026-12-17.
+(-0.135); the four tracks, 2026-12-17. Yet trained with ``progress``, a 30-frame
+``lost_line_patience`` and ``domain_randomization`` together (2026-12-18, 2-vCPU AMD EPYC),
+the default run lapped every held-out track later (in one process at 60,000 steps; through
+the graph never in 80,000) and its ``best.pt`` completed 16 of the generalization suite's 24
+tracks where the ``precision`` run's completed 20: so they stay switches, off by default,
+until runs over several seeds show what each one buys (docs/benchmarks.md).
 
 Epsilon convention: the paper's eq. (2) takes the greedy action when ``random < eps``; we use
 the standard convention (explore with probability ``eps``), so ``epsilon_start=1`` means fully
@@ -108,15 +112,15 @@ class DqnConfig(Settings):
                                           'graph train starts', 8, 1024)
     action_set: str = setting('paper', 'Actions: paper = L0.5 F0.2 R0.5, wide adds '
                                        'forward-and-turn actions', choices=ACTION_SET_NAMES)
-    reward: str = setting('progress', 'Reward: paper = Table 2 as written, corrected = '
-                                      'turns earn +0.5 only toward the line, precision = '
-                                      'also rewards small errors below 80 px, progress = '
-                                      'precision paid per cm of ground-truth progress along '
-                                      'the track, standing or turning in place costs',
+    reward: str = setting('precision', 'Reward: paper = Table 2 as written, corrected = '
+                                       'turns earn +0.5 only toward the line, precision = '
+                                       'also rewards small errors below 80 px, progress = '
+                                       'precision paid per cm of ground-truth progress along '
+                                       'the track, standing or turning in place costs',
                           choices=REWARD_NAMES)
     max_episode_steps: int = setting(1_500, 'Steps after which an episode is truncated (not '
                                             'terminated)', 1, 10**8)
-    lost_line_patience: int = setting(30, 'Frames in a row off the line (lost, or |error| > '
+    lost_line_patience: int = setting(0, 'Frames in a row off the line (lost, or |error| > '
                                       '220 px) before the episode terminates; each costs '
                                       "the reward's -2, so the policy can learn to find "
                                       'the line again (0 = the paper: terminate at once)',
@@ -124,7 +128,7 @@ class DqnConfig(Settings):
     random_start: bool = setting(True, 'Start each episode at a seeded random pose on the line '
                                        'instead of the track start')
     domain_randomization: bool = setting(
-        True, 'Train in a randomized world: a new line width, floor look, lighting, camera '
+        False, 'Train in a randomized world: a new line width, floor look, lighting, camera '
         "pose and wheel slip every episode (the simulator's randomize_* settings); held-out "
         'evaluation and the report never randomize')
     mirror_augmentation: bool = setting(True, 'Also learn from horizontally flipped frames with '

@@ -197,16 +197,16 @@ def test_off_the_line_each_frame_costs_and_the_episode_ends_after_the_patience()
     assert not any(rules.judge(0, math.nan, False, step, 0.0).terminated for step in (1, 2, 3))
 
 
-def test_the_paper_preset_keeps_the_paper_rules_and_the_default_searches():
+def test_the_paper_preset_keeps_the_paper_rules_and_a_patience_is_resumed_as_saved():
     paper = preset('paper')
     assert (paper.reward, paper.lost_line_patience) == ('paper', 0)
     rules = EpisodeRules(paper.reward, PAPER_ACTIONS, paper.max_episode_steps,
                          paper.lost_line_patience)
     lost = rules.judge(1, math.nan, False, 1)
     assert (lost.reward, lost.terminated, lost.reason) == (-2.0, True, 'line lost')
-    default = preset('default')
-    assert default.reward == 'progress' and default.lost_line_patience > 0
+    searching = preset('default', reward='progress', lost_line_patience=30)
+    assert saved_config(searching.values()).lost_line_patience == 30
     # a run saved before the patience existed resumes with the rule it was trained with
-    saved = {name: value for name, value in default.values().items()
+    saved = {name: value for name, value in searching.values().items()
              if name != 'lost_line_patience'}
     assert saved_config(saved).lost_line_patience == 0

@@ -30,17 +30,19 @@ def test_the_camera_makes_states_of_the_configs_size(tmp_path: Path):
     assert camera.parameters['state_size'] == 64
 
 
-def test_the_simulator_trains_in_a_randomized_world_but_not_for_the_paper(tmp_path: Path):
+def test_the_simulator_randomizes_the_world_only_when_training_asks(tmp_path: Path):
     def simulator(config):
         (child,) = [child for child in graph_children(config, tmp_path)
                     if child.name == 'fwmr_sim']
         return child.parameters
 
-    randomized = {name: value for name, value in simulator(DqnConfig()).items()
+    randomized = {name: value for name, value in
+                  simulator(preset('default', domain_randomization=True)).items()
                   if name.startswith('randomize_')}
     assert randomized == domain_randomization('fast') and len(randomized) == 5
     assert SimConfig(**randomized).randomizes_floor
-    assert not any(name.startswith('randomize_') for name in simulator(preset('paper')))
+    for plain in (DqnConfig(), preset('paper')):
+        assert not any(name.startswith('randomize_') for name in simulator(plain))
 
 
 def test_recording_without_the_monitor_is_refused(capsys):
