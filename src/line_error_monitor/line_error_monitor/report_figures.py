@@ -119,10 +119,11 @@ def plot_suite(outcomes: Dict[str, List[TrackOutcome]], path: Path) -> None:
         progress_axis.plot(offset[~lapped], share[~lapped], 'x', color=colour)
         rmse_axis.bar(offset, [row.rmse_px for row in rows], width, color=colour,
                       label=controller)
-    progress_axis.set_ylim(0.0, 1.3)
+    progress_axis.set_ylim(0.0, 1.5)  # room for the two legend rows above the bars
     progress_axis.set_ylabel('progress (share of a lap)')
     progress_axis.set_title('(a) progress per track; hatched: the lap was not finished')
-    progress_axis.legend(loc='upper center', fontsize='small', ncol=2 * len(outcomes))
+    # One column per controller (lapped above not lapped): a row of them all runs off the page.
+    progress_axis.legend(loc='upper center', fontsize='small', ncol=len(outcomes))
     rmse_axis.set_ylabel('RMSE px')
     rmse_axis.set_title('(b) RMSE of the image error per track (seen frames)')
     rmse_axis.margins(y=0.2)  # room for the legend above the bars
