@@ -23,6 +23,7 @@ import sys
 import tempfile
 
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
+from line_follow_contract.launcher import ChildSpec, describe_exit
 from line_follow_contract.lockstep import LockstepController, LockstepSettings
 from line_follow_contract.message_codecs import stamp_to_ns
 from line_follow_contract.runtime import run_node
@@ -34,7 +35,7 @@ import torch
 from .checkpoint import CheckpointError
 from .config import NUMERICS_SETTINGS
 from .policy import GreedyPolicy
-from .supervisor import ChildSpec, describe_exit, GraphSupervisor
+from .supervisor import GraphSupervisor
 
 NODE_NAME = 'dqn_drive'
 

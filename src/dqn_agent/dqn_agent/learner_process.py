@@ -215,7 +215,7 @@ class ProcessSchedule(LearnerSchedule):
 
     def _ended(self) -> LearnerError:
         # Imported here: the learner process, which imports this module, needs no ROS modules.
-        from .supervisor import describe_exit
+        from line_follow_contract.launcher import describe_exit
 
         self.process.join(LEARNER_POLL_S)
         code = self.process.exitcode

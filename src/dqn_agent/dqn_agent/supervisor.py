@@ -12,10 +12,7 @@ import sys
 import threading
 from typing import Callable, IO, Optional, Sequence
 
-from line_follow_contract.launcher import ChildError, ChildProcess, ChildSpec, describe_exit
-
-# The launcher's types are part of what a supervisor's user handles.
-__all__ = ['ChildError', 'ChildProcess', 'ChildSpec', 'describe_exit', 'GraphSupervisor']
+from line_follow_contract.launcher import ChildProcess, ChildSpec
 
 
 class GraphSupervisor:

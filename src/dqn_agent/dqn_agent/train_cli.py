@@ -23,6 +23,7 @@ import sys
 import time
 import traceback
 
+from line_follow_contract.launcher import ChildError, describe_exit
 from line_follow_contract.runtime import end_node, make_executor, prepare_process
 from line_follow_contract.settings import parameter_help
 import rclpy
@@ -35,7 +36,7 @@ from .learner_process import SUPERVISED_SIGNALS
 from .progress_bar import ProgressBar
 from .run_dir import choose_run_dir, load_run_config, TrainingError
 from .schedules import LearnerError
-from .supervisor import ChildError, describe_exit, GraphSupervisor
+from .supervisor import GraphSupervisor
 from .train_graph import graph_children, robot_namespaces
 from .train_node import DqnTrainNode, PARAMETERS
 from .training import TrainingSession

@@ -4,9 +4,9 @@ from pathlib import Path
 
 from fwmr_sim.simulation import domain_randomization
 from fwmr_sim.track_specs import track_spec_file
+from line_follow_contract.launcher import ChildSpec
 
 from .config import DqnConfig
-from .supervisor import ChildSpec
 
 SIM_NODE = 'fwmr_sim'
 
