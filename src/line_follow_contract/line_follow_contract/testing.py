@@ -19,6 +19,7 @@ import fcntl
 import os
 from pathlib import Path
 import random
+import signal
 import sys
 import tempfile
 import time
@@ -34,12 +35,16 @@ SHM_DIR = Path('/dev/shm')
 # A segment younger than this may belong to a process that has not locked it yet.
 SHM_MIN_AGE_S = 2.0
 
-_domain_lock_fd: Optional[int] = None
+# The lock of every domain this process has used stays held until it exits: a later test
+# module never lands in a domain where an earlier one may have left a participant behind.
+_domain_lock_fds: list = []
+# Set in every process a test starts, so what a module leaves running can be found.
+OWNER_VARIABLE = 'LINE_FOLLOW_TEST_OWNER'
+LEFTOVER_GRACE_S = 5.0
 
 
 def allocate_domain_id() -> int:
-    """Take a ROS domain id no other process of this machine holds, for this process's life."""
-    global _domain_lock_fd
+    """Take a ROS domain id no process of this machine holds or this one has used before."""
     LOCK_DIR.mkdir(parents=True, exist_ok=True)
     candidates = list(DOMAIN_IDS)
     random.Random(os.getpid()).shuffle(candidates)
@@ -50,9 +55,7 @@ def allocate_domain_id() -> int:
         except OSError:
             os.close(fd)
             continue
-        if _domain_lock_fd is not None:
-            os.close(_domain_lock_fd)
-        _domain_lock_fd = fd
+        _domain_lock_fds.append(fd)
         return domain_id
     raise RuntimeError(f'every ROS domain id in {DOMAIN_IDS} is taken (locks in {LOCK_DIR})')
 
@@ -62,10 +65,46 @@ def isolate_ros_graph() -> int:
     domain_id = allocate_domain_id()
     os.environ['ROS_DOMAIN_ID'] = str(domain_id)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ[OWNER_VARIABLE] = str(os.getpid())
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
     os.environ.pop('ROS_STATIC_PEERS', None)
     confine_to_loopback()
     return domain_id
+
+
+def leftover_processes(domain_id: int) -> dict:
+    """Return ``{pid: command line}`` of live processes this one started in ``domain_id``."""
+    marks = {f'{OWNER_VARIABLE}={os.getpid()}'.encode(), f'ROS_DOMAIN_ID={domain_id}'.encode()}
+    found = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if not marks <= set((entry / 'environ').read_bytes().split(b'\0')):
+                continue
+            status = (entry / 'stat').read_text().rsplit(')', 1)[1].split()[0]
+            command = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode().strip()
+        except OSError:
+            continue  # it ended meanwhile, or is not ours to read
+        if status != 'Z':
+            found[int(entry.name)] = command
+    return found
+
+
+def reap_leftovers(domain_id: int) -> dict:
+    """Kill what this process started in ``domain_id`` and is still running after a grace."""
+    deadline = time.monotonic() + LEFTOVER_GRACE_S
+    while (leftovers := leftover_processes(domain_id)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    for pid in leftovers:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    if leftovers:
+        time.sleep(0.5)
+        clean_stale_shm()
+    return leftovers
 
 
 def pytest_configure(config) -> None:
@@ -76,14 +115,19 @@ def pytest_configure(config) -> None:
 @pytest.fixture(scope='module', autouse=True)
 def ros_domain_per_module():
     """
-    Give each test module a fresh ROS domain.
+    Give each test module a fresh ROS domain; fail it if it leaves a process running there.
 
     Module-scoped so a module's own long-lived fixtures (a publisher process, say) share the
-    domain of its tests, while a process some earlier module failed to stop can never reach
-    the next module's graph.
+    domain of its tests. A process the module started and did not stop (an orphaned
+    simulator, say) is killed and named in an error, so the leak is found where it is made
+    instead of as a stray node in some later module's graph.
     """
-    isolate_ros_graph()
+    domain_id = isolate_ros_graph()
     yield
+    leftovers = reap_leftovers(domain_id)
+    assert not leftovers, (f'the module left {len(leftovers)} process(es) running in ROS domain '
+                           f'{domain_id}; killed: ' + '; '.join(
+                               f'{pid}: {command}' for pid, command in leftovers.items()))
 
 
 def pytest_report_header(config) -> str:
