@@ -8,7 +8,8 @@ from ament_pep257.main import main as pep257_main
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PATHS = [str(ROOT / 'tests'), str(ROOT / 'benchmarks'), str(ROOT / 'tools' / 'node_reference.py')]
+PATHS = [str(ROOT / 'tests'), str(ROOT / 'benchmarks'), str(ROOT / 'tools' / 'node_reference.py'),
+         str(ROOT / 'tools' / 'draw_suite_tracks.py')]
 # flake8 forks its workers: a fork of a test process that other tests filled with torch and DDS
 # threads can crash in the child and leave flake8's pool waiting forever, so it runs in an
 # interpreter of its own.

@@ -1,14 +1,17 @@
 """
 tools/draw_suite_tracks.py redraws the committed suite tracks of src/fwmr_sim/tracks exactly.
 
-The PNG and YAML files are compared byte for byte, so the drawing stays the one source of the
-shipped tracks: a hand edit of a committed file, or a change to the tool that moves a pixel,
-fails here.
+The YAML files are compared byte for byte and the PNGs pixel for pixel (their bytes depend on
+the PNG encoder's build), so the drawing stays the one source of the shipped tracks: a hand
+edit of a committed file, or a change to the tool that moves a pixel, fails here.
 """
 
 from pathlib import Path
 import subprocess
 import sys
+
+import cv2
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 TOOL = ROOT / 'tools' / 'draw_suite_tracks.py'
@@ -16,12 +19,19 @@ TRACKS_DIR = ROOT / 'src' / 'fwmr_sim' / 'tracks'
 SUITE_TRACKS = ('bean_thin', 'zigzag', 'hairpins', 'acute_join', 'schain', 'long_straights')
 
 
-def test_the_tool_writes_every_committed_suite_track_byte_for_byte(tmp_path):
+def _same_content(written: Path, committed: Path) -> bool:
+    if written.suffix == '.png':
+        return np.array_equal(cv2.imread(str(written), cv2.IMREAD_UNCHANGED),
+                              cv2.imread(str(committed), cv2.IMREAD_UNCHANGED))
+    return written.read_bytes() == committed.read_bytes()
+
+
+def test_the_tool_redraws_every_committed_suite_track_exactly(tmp_path):
     result = subprocess.run([sys.executable, str(TOOL), str(tmp_path)], capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
     expected = sorted(f'{name}.{suffix}' for name in SUITE_TRACKS for suffix in ('png', 'yaml'))
     assert sorted(path.name for path in tmp_path.iterdir()) == expected
     differing = [name for name in expected
-                 if (tmp_path / name).read_bytes() != (TRACKS_DIR / name).read_bytes()]
+                 if not _same_content(tmp_path / name, TRACKS_DIR / name)]
     assert not differing, f'differ from src/fwmr_sim/tracks: {differing}'
