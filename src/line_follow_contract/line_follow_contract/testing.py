@@ -41,6 +41,10 @@ _domain_lock_fds: list = []
 # Set in every process a test starts, so what a module leaves running can be found.
 OWNER_VARIABLE = 'LINE_FOLLOW_TEST_OWNER'
 LEFTOVER_GRACE_S = 5.0
+# multiprocessing's helpers serve this process until it exits (the first module to need one
+# starts it): not a leftover of that module.
+PROCESS_SERVICES = ('from multiprocessing.resource_tracker import',
+                    'from multiprocessing.forkserver import')
 
 
 def allocate_domain_id() -> int:
@@ -86,7 +90,7 @@ def leftover_processes(domain_id: int) -> dict:
             command = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode().strip()
         except OSError:
             continue  # it ended meanwhile, or is not ours to read
-        if status != 'Z':
+        if status != 'Z' and not any(service in command for service in PROCESS_SERVICES):
             found[int(entry.name)] = command
     return found
 

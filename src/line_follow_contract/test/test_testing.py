@@ -1,6 +1,7 @@
 """The test isolation: a domain is never handed out twice, and what a module leaves is found."""
 
 import os
+from pathlib import Path
 import subprocess
 import sys
 
@@ -54,3 +55,19 @@ def test_a_process_of_another_domain_is_not_a_leftover():
     finally:
         other.kill()
         other.wait()
+
+
+def test_the_multiprocessing_resource_tracker_is_not_a_leftover():
+    from multiprocessing import resource_tracker
+
+    domain_id = testing.isolate_ros_graph()
+    tracker = resource_tracker.ResourceTracker()  # started now, so it carries the domain
+    tracker.ensure_running()
+    try:
+        environ = Path(f'/proc/{tracker._pid}/environ')
+        testing.wait_for(lambda: environ.read_bytes(), 5.0, what='the tracker has exec-ed')
+        assert f'ROS_DOMAIN_ID={domain_id}'.encode() in environ.read_bytes().split(b'\0')
+        assert tracker._pid not in testing.leftover_processes(domain_id)
+    finally:
+        os.close(tracker._fd)  # the tracker ends when its pipe closes
+        os.waitpid(tracker._pid, 0)
