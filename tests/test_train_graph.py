@@ -135,18 +135,29 @@ def namespaced_child(pid: int, executable: str, namespace: str) -> int:
     raise AssertionError(f'no {executable} child in {namespace}')
 
 
+def start_fleet(run_dir: Path, steps: int) -> NodeProcess:
+    """Start a two-robot run whose every episode runs its 150 steps on the one track."""
+    # Never lost for long enough to end, and a reset loads no other track.
+    return start_train(run_dir, steps, '--no-monitor', robots=2, eval_interval=0,
+                       lost_line_patience=10_000, train_tracks=['default'])
+
+
+def kill_simulator_mid_episode(train: NodeProcess, run_dir: Path) -> None:
+    """SIGKILL robot 1's simulator 1 s after its first episode ended: inside its second."""
+    wait_for(lambda: {row['robot'] for row in episode_rows(run_dir)} == {'0', '1'}
+             or not train.is_running(), 120, what='an episode of each robot')
+    assert train.is_running(), train.output()
+    # Right at the end of an episode the robot is between episodes (its reset pending), and
+    # leaving then cuts nothing off.
+    time.sleep(1.0)
+    os.kill(namespaced_child(train.pid, 'fwmr_sim', '/robot_1'), signal.SIGKILL)
+
+
 def test_a_fleet_trains_on_when_one_robots_simulator_is_killed(tmp_path):
     run_dir = tmp_path / 'run'
-    # Every episode runs its 150 steps (never lost for long enough to end) on one track (a
-    # reset loads no other): robot 1 is in one when it is killed, 1 s after its first ended.
-    train = start_train(run_dir, 900, '--no-monitor', robots=2, eval_interval=0,
-                        lost_line_patience=10_000, train_tracks=['default'])
+    train = start_fleet(run_dir, 900)
     try:
-        wait_for(lambda: {row['robot'] for row in episode_rows(run_dir)} == {'0', '1'}
-                 or not train.is_running(), 120, what='an episode of each robot')
-        assert train.is_running(), train.output()
-        time.sleep(1.0)
-        os.kill(namespaced_child(train.pid, 'fwmr_sim', '/robot_1'), signal.SIGKILL)
+        kill_simulator_mid_episode(train, run_dir)
         code = train.wait(timeout=240)
     finally:
         train.stop()
@@ -203,13 +214,10 @@ def test_a_robot_that_stops_answering_leaves_the_fleet(tmp_path):
 
 def test_a_simulator_restarted_under_the_same_namespace_rejoins_the_fleet(tmp_path):
     run_dir = tmp_path / 'run'
-    train = start_train(run_dir, 1500, '--no-monitor', robots=2, eval_interval=0,
-                        lost_line_patience=10_000, train_tracks=['default'])
+    train = start_fleet(run_dir, 1500)
     restarted = None
     try:
-        wait_for(lambda: {row['robot'] for row in episode_rows(run_dir)} == {'0', '1'}
-                 or not train.is_running(), 120, what='an episode of each robot')
-        os.kill(namespaced_child(train.pid, 'fwmr_sim', '/robot_1'), signal.SIGKILL)
+        kill_simulator_mid_episode(train, run_dir)
         wait_for(lambda: 'left the fleet' in train.output() or not train.is_running(), 60,
                  what='robot 1 leaving the fleet')
         restarted = NodeProcess('fwmr_sim', 'fwmr_sim', [
