@@ -11,14 +11,16 @@ and the fixtures (a pytest run elsewhere in the environment is left as it is):
   with its output captured to a file;
 * :class:`PeerGraph` spins a node under test with a peer node in this process (rclpy is up for
   the module with :func:`rclpy_per_module`);
-* :func:`clean_stale_shm` removes the Fast DDS shared-memory files that a killed process left in
-  ``/dev/shm`` (the same rule as ``fastdds shm clean``: a segment whose lock nobody holds).
+* :func:`clean_stale_shm` removes the Fast DDS and torch shared-memory files that a killed
+  process left in ``/dev/shm`` (``fastdds shm clean``'s rule, and no process has them open);
+  each module's end runs it.
 """
 
 import fcntl
 import os
 from pathlib import Path
 import random
+import re
 import signal
 import sys
 import tempfile
@@ -34,6 +36,13 @@ DOMAIN_IDS = range(1, 101)
 SHM_DIR = Path('/dev/shm')
 # A segment younger than this may belong to a process that has not locked it yet.
 SHM_MIN_AGE_S = 2.0
+# A segment (16 hex digits) or a port (its number), with its mutex and its lock files.
+FASTDDS_SHM_FILE = re.compile(
+    r'(?:sem\.)?(?P<base>fastrtps_(?:[0-9a-f]{16}|port\d{1,5}))(?:_el|_sl|_mutex)?')
+SHM_LOCK_SUFFIXES = ('_el', '_sl')
+# torch's shared tensors (a learner process's replay view): named after the creating process,
+# normally unlinked at once, left behind when that process is killed first.
+TORCH_SHM_FILE = re.compile(r'(?P<base>torch_(?P<pid>\d+)_\d+_\d+)')
 
 # The lock of every domain this process has used stays held until it exits: a later test
 # module never lands in a domain where an earlier one may have left a participant behind.
@@ -124,11 +133,13 @@ def ros_domain_per_module():
     Module-scoped so a module's own long-lived fixtures (a publisher process, say) share the
     domain of its tests. A process the module started and did not stop (an orphaned
     simulator, say) is killed and named in an error, so the leak is found where it is made
-    instead of as a stray node in some later module's graph.
+    instead of as a stray node in some later module's graph; the Fast DDS files that the
+    module's killed processes left are removed.
     """
     domain_id = isolate_ros_graph()
     yield
     leftovers = reap_leftovers(domain_id)
+    clean_stale_shm()
     assert not leftovers, (f'the module left {len(leftovers)} process(es) running in ROS domain '
                            f'{domain_id}; killed: ' + '; '.join(
                                f'{pid}: {command}' for pid, command in leftovers.items()))
@@ -187,32 +198,91 @@ def child_processes(pid: int) -> dict:
     return children
 
 
+def _shm_group(name: str) -> Optional[str]:
+    """Return the Fast DDS segment or port, or torch segment, a shm file belongs to, or None."""
+    match = FASTDDS_SHM_FILE.fullmatch(name) or TORCH_SHM_FILE.fullmatch(name)
+    return match.group('base') if match else None
+
+
+def _owner_is_gone(base: str) -> bool:
+    """Return whether a torch segment's creator has ended (a Fast DDS file names none)."""
+    match = TORCH_SHM_FILE.fullmatch(base)
+    return match is None or not Path(f'/proc/{match.group("pid")}').exists()
+
+
+def _shm_files_in_use(shm_dir: Path) -> set:
+    """Return the names in ``shm_dir`` that some process we can see has open or mapped."""
+    prefix = f'{shm_dir.resolve()}/'
+    used = set()
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            for line in (entry / 'maps').read_text().splitlines():
+                fields = line.split(maxsplit=5)
+                path = fields[5] if len(fields) == 6 else ''
+                if path.startswith(prefix):
+                    used.add(path[len(prefix):].removesuffix(' (deleted)'))
+            for fd in (entry / 'fd').iterdir():
+                target = os.readlink(fd)
+                if target.startswith(prefix):
+                    used.add(target[len(prefix):])
+        except OSError:
+            continue  # it ended meanwhile, or is not ours to read
+    return used
+
+
+def _lock_is_free(path: Path) -> bool:
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except OSError:
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
 def clean_stale_shm(shm_dir: Path = SHM_DIR) -> list:
-    """Remove Fast DDS shared-memory files whose owner is gone; return the removed names."""
-    removed = []
+    """
+    Remove the shared-memory files of Fast DDS and torch whose owners are gone; return them.
+
+    A Fast DDS segment or port (its data file, ``sem.*_mutex`` and ``_el``/``_sl`` lock
+    files) is stale when none of its locks is held and no process has one of its files open
+    or mapped: ``fastdds shm clean``'s rule, extended to the files a killed process leaves
+    without a lock file. A torch segment is stale when, besides, the process that made it has
+    ended. Files younger than ``SHM_MIN_AGE_S`` may belong to a process still opening them.
+    """
+    groups: dict = {}
+    for path in shm_dir.iterdir() if shm_dir.is_dir() else ():
+        base = _shm_group(path.name)
+        if base is not None:
+            groups.setdefault(base, []).append(path)
+    if not groups:
+        return []
+    in_use = _shm_files_in_use(shm_dir)
     now = time.time()
-    for lock_file in shm_dir.glob('fastrtps_*_el'):
-        base = lock_file.name[:-len('_el')]
-        try:
-            if now - lock_file.stat().st_mtime < SHM_MIN_AGE_S:
-                continue
-            fd = os.open(lock_file, os.O_RDWR)
-        except OSError:
+    removed = []
+    for base, files in groups.items():
+        if not _owner_is_gone(base):
             continue
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            newest = max(path.stat().st_mtime for path in files)
         except OSError:
-            os.close(fd)
+            continue  # its owner is removing it
+        if (now - newest < SHM_MIN_AGE_S or any(path.name in in_use for path in files)
+                or not all(_lock_is_free(path) for path in files
+                           if path.name.endswith(SHM_LOCK_SUFFIXES))):
             continue
-        try:
-            for name in (base, f'sem.{base}_mutex', lock_file.name):
-                try:
-                    (shm_dir / name).unlink()
-                    removed.append(name)
-                except FileNotFoundError:
-                    pass
-        finally:
-            os.close(fd)
+        for path in files:
+            try:
+                path.unlink()
+                removed.append(path.name)
+            except FileNotFoundError:
+                pass
     return removed
 
 
@@ -299,4 +369,4 @@ class PeerGraph:
 
 if __name__ == '__main__':
     removed = clean_stale_shm()
-    print(f'removed {len(removed)} stale Fast DDS shared-memory files', file=sys.stderr)
+    print(f'removed {len(removed)} stale Fast DDS and torch shared-memory files', file=sys.stderr)

@@ -1,9 +1,12 @@
 """The test isolation: a domain is never handed out twice, and what a module leaves is found."""
 
+import fcntl
+import mmap
 import os
 from pathlib import Path
 import subprocess
 import sys
+import time
 
 from line_follow_contract import testing
 
@@ -71,3 +74,40 @@ def test_the_multiprocessing_resource_tracker_is_not_a_leftover():
     finally:
         os.close(tracker._fd)  # the tracker ends when its pipe closes
         os.waitpid(tracker._pid, 0)
+
+
+def _fastdds_files(shm_dir: Path, base: str, age_s: float = 60.0) -> list:
+    files = [shm_dir / base, shm_dir / f'sem.{base}_mutex', shm_dir / f'{base}_el']
+    for path in files:
+        path.write_bytes(b'\0')
+        os.utime(path, (time.time() - age_s,) * 2)
+    return files
+
+
+def test_shared_memory_files_nobody_holds_are_removed_and_the_rest_kept(tmp_path):
+    orphan_port = _fastdds_files(tmp_path, 'fastrtps_port7661')
+    orphan_segment = _fastdds_files(tmp_path, 'fastrtps_633622c768d5f5ae')
+    orphan_segment[2].unlink()  # a killed process can leave a segment without its lock file
+    locked = _fastdds_files(tmp_path, 'fastrtps_port7663')
+    mapped = _fastdds_files(tmp_path, 'fastrtps_port7665')
+    young = _fastdds_files(tmp_path, 'fastrtps_port7667', age_s=0.0)
+    other = tmp_path / 'lttng-ust-wait-6'
+    gone = subprocess.run([sys.executable, '-c', 'import os; print(os.getpid())'],
+                          capture_output=True, text=True).stdout.strip()
+    torch_of_ended, torch_of_live = (tmp_path / f'torch_{pid}_3503716122_0'
+                                     for pid in (gone, os.getpid()))
+    for path in (other, torch_of_ended, torch_of_live):
+        path.write_bytes(b'')
+        os.utime(path, (time.time() - 60.0,) * 2)
+    lock_fd = os.open(locked[2], os.O_RDWR)
+    fcntl.flock(lock_fd, fcntl.LOCK_EX)
+    with mapped[0].open('rb') as mapped_file:
+        view = mmap.mmap(mapped_file.fileno(), 1, access=mmap.ACCESS_READ)
+    try:
+        removed = testing.clean_stale_shm(tmp_path)
+    finally:
+        view.close()
+        os.close(lock_fd)
+    assert sorted(removed) == sorted(
+        path.name for path in orphan_port + orphan_segment[:2] + [torch_of_ended])
+    assert all(path.exists() for path in locked + mapped + young + [other, torch_of_live])
