@@ -27,7 +27,7 @@ dqn_agent:
     max_episode_steps: 1500
     lost_line_patience: 0
     random_start: true
-    domain_randomization: false
+    domain_randomization: true
     mirror_augmentation: true
     train_tracks:
     - default

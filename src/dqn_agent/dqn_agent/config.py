@@ -10,7 +10,7 @@ Two presets:
   reward (Table 2's structure without its two flaws: turns pay only toward the line, and
   accuracy below 80 px pays), a lost line ends the episode, Double DQN, Huber loss with
   gradient clipping, 3-step returns, random start poses, both driving directions (reversed
-  tracks and mirrored frames), several tracks, a plain (not randomized) world.
+  tracks and mirrored frames), several tracks, a randomized world (``domain_randomization``).
 
 Why ``precision`` is the default reward (``benchmarks/learning_benchmark.py
 --reward-alignment``): an agent maximises its reward per step, so we scored the image-moment
@@ -25,9 +25,12 @@ scores -0.250 (turning in place less), below every dead band that drives, even 1
 (-0.135); the four tracks, 2026-12-17. Yet trained with ``progress``, a 30-frame
 ``lost_line_patience`` and ``domain_randomization`` together (2026-12-18, 2-vCPU AMD EPYC),
 the default run lapped every held-out track later (in one process at 60,000 steps; through
-the graph never in 80,000) and its ``best.pt`` completed 16 of the generalization suite's 24
-tracks where the ``precision`` run's completed 20: so they stay switches, off by default,
-until runs over several seeds show what each one buys (docs/benchmarks.md).
+the graph never in 80,000), so ``progress`` and ``lost_line_patience`` stay switches, off.
+``domain_randomization`` is on: with ``precision`` and no patience, checkpoints of three
+plain-world default runs completed 9, 10, 12 and (one earlier run) 20 of the generalization
+suite's 24 tracks, parking on the others (thin lines, zigzags), where a randomized run's
+completed 18, at the same wall time, lapping every held-out track from 50,000 steps on
+instead of 40,000 (docs/benchmarks.md).
 
 Epsilon convention: the paper's eq. (2) takes the greedy action when ``random < eps``; we use
 the standard convention (explore with probability ``eps``), so ``epsilon_start=1`` means fully
@@ -128,7 +131,7 @@ class DqnConfig(Settings):
     random_start: bool = setting(True, 'Start each episode at a seeded random pose on the line '
                                        'instead of the track start')
     domain_randomization: bool = setting(
-        False, 'Train in a randomized world: a new line width, floor look, lighting, camera '
+        True, 'Train in a randomized world: a new line width, floor look, lighting, camera '
         "pose and wheel slip every episode (the simulator's randomize_* settings); held-out "
         'evaluation and the report never randomize')
     mirror_augmentation: bool = setting(True, 'Also learn from horizontally flipped frames with '

@@ -36,12 +36,11 @@ def test_the_simulator_randomizes_the_world_only_when_training_asks(tmp_path: Pa
                     if child.name == 'fwmr_sim']
         return child.parameters
 
-    randomized = {name: value for name, value in
-                  simulator(preset('default', domain_randomization=True)).items()
+    randomized = {name: value for name, value in simulator(DqnConfig()).items()
                   if name.startswith('randomize_')}
     assert randomized == domain_randomization('fast') and len(randomized) == 5
     assert SimConfig(**randomized).randomizes_floor
-    for plain in (DqnConfig(), preset('paper')):
+    for plain in (preset('default', domain_randomization=False), preset('paper')):
         assert not any(name.startswith('randomize_') for name in simulator(plain))
 
 
