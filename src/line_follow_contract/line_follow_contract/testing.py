@@ -114,9 +114,6 @@ def reap_leftovers(domain_id: int) -> dict:
             os.kill(pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
-    if leftovers:
-        time.sleep(0.5)
-        clean_stale_shm()
     return leftovers
 
 
