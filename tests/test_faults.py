@@ -31,7 +31,7 @@ from dqn_agent.checkpoint import load_checkpoint
 from geometry_msgs.msg import PointStamped, Twist
 from line_camera.synthetic import line_frame, vertical_line
 from line_follow_contract.image_conversion import ndarray_to_image
-from line_follow_contract.testing import clean_stale_shm, NodeProcess, spin_until, wait_for
+from line_follow_contract.testing import NodeProcess, spin_until, wait_for
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -287,13 +287,6 @@ def _assert_saved_within_an_episode(run_dir: Path, fault_step: int) -> dict:
     return saved
 
 
-@pytest.fixture
-def _no_stale_shm():
-    yield
-    clean_stale_shm()
-
-
-@pytest.mark.usefixtures('_no_stale_shm')
 def test_a_killed_learner_ends_the_run_with_a_checkpoint_that_resumes(tmp_path):
     run_dir = tmp_path / 'run'
     with _train_until_learning(run_dir) as train:
@@ -314,7 +307,6 @@ def test_a_killed_learner_ends_the_run_with_a_checkpoint_that_resumes(tmp_path):
     assert again['steps'] == saved['steps'] + 100 and 'learner_lost' not in again
 
 
-@pytest.mark.usefixtures('_no_stale_shm')
 @pytest.mark.parametrize('signum, expected_code, reason', [
     (signal.SIGHUP, 129, 'stopped by SIGHUP (the terminal or session closed)'),
     (signal.SIGTERM, 0, 'stopped by SIGTERM'),
@@ -332,7 +324,6 @@ def test_sighup_or_sigterm_to_the_process_group_saves_first(
     assert 'learner_lost' not in saved and saved['optimizer']['state']  # the learner lived
 
 
-@pytest.mark.usefixtures('_no_stale_shm')
 def test_state_images_of_a_wrong_kind_are_skipped_and_cut_the_episode_off(ros_node, tmp_path):
     run_dir = tmp_path / 'run'
     states = ros_node.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)

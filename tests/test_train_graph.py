@@ -17,8 +17,7 @@ import time
 
 from dqn_agent.checkpoint import load_checkpoint
 from dqn_agent.policy import GreedyPolicy
-from line_follow_contract.testing import (child_processes, clean_stale_shm, NodeProcess,
-                                          wait_for)
+from line_follow_contract.testing import child_processes, NodeProcess, wait_for
 import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -57,12 +56,6 @@ def wait_for_episodes(train: NodeProcess, run_dir: Path, count: int) -> None:
     wait_for(lambda: len(episode_rows(run_dir)) >= count or not train.is_running(), 120,
              what=f'{count} training episode(s)')
     assert train.is_running(), train.output()
-
-
-@pytest.fixture(autouse=True)
-def _no_stale_shm():
-    yield
-    clean_stale_shm()
 
 
 def test_trains_a_few_hundred_steps_through_dds(tmp_path):

@@ -85,12 +85,17 @@ def isolate_ros_graph() -> int:
     return domain_id
 
 
+def _processes() -> list:
+    """Return the ``/proc/<pid>`` folders of the processes running now."""
+    return [entry for entry in Path('/proc').iterdir() if entry.name.isdigit()]
+
+
 def leftover_processes(domain_id: int) -> dict:
     """Return ``{pid: command line}`` of live processes this one started in ``domain_id``."""
     marks = {f'{OWNER_VARIABLE}={os.getpid()}'.encode(), f'ROS_DOMAIN_ID={domain_id}'.encode()}
     found = {}
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+    for entry in _processes():
+        if int(entry.name) == os.getpid():
             continue
         try:
             if not marks <= set((entry / 'environ').read_bytes().split(b'\0')):
@@ -149,7 +154,7 @@ def pytest_report_header(config) -> str:
 
 @pytest.fixture
 def ros_node():
-    """Yield an rclpy node in the default context; clean up the graph's leftovers after."""
+    """Yield an rclpy node in the default context; destroy it and shut rclpy down after."""
     import rclpy
     from line_follow_contract.runtime import end_node
 
@@ -157,7 +162,6 @@ def ros_node():
     node = rclpy.create_node('test_peer')
     yield node
     end_node(node)
-    clean_stale_shm()
 
 
 @pytest.fixture(scope='module')
@@ -211,9 +215,7 @@ def _shm_files_in_use(shm_dir: Path) -> set:
     """Return the names in ``shm_dir`` that some process we can see has open or mapped."""
     prefix = f'{shm_dir.resolve()}/'
     used = set()
-    for entry in Path('/proc').iterdir():
-        if not entry.name.isdigit():
-            continue
+    for entry in _processes():
         try:
             for line in (entry / 'maps').read_text().splitlines():
                 fields = line.split(maxsplit=5)

@@ -43,7 +43,6 @@ def _stop_all(nodes) -> None:
             node.wait(STOP_TIMEOUT_S)
         except Exception:
             node.kill()
-    testing.clean_stale_shm()
 
 
 def _wait_for_nodes(names: set) -> None:
