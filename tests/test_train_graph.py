@@ -178,7 +178,8 @@ def test_a_fleet_trains_on_when_one_robots_simulator_is_killed(tmp_path):
 
 def test_a_robot_that_stops_answering_leaves_the_fleet(tmp_path):
     run_dir = tmp_path / 'run'
-    train = start_train(run_dir, 700, '--no-monitor', robots=2, eval_interval=0,
+    # Stopped with Ctrl-C once robot 1 is back: when that happens depends on the machine.
+    train = start_train(run_dir, 100_000, '--no-monitor', robots=2, eval_interval=0,
                         stall_timeout=1.0)
     camera = None
     try:
@@ -190,7 +191,10 @@ def test_a_robot_that_stops_answering_leaves_the_fleet(tmp_path):
         wait_for(lambda: 'left the fleet' in train.output() or not train.is_running(), 60,
                  what='robot 1 leaving the fleet')
         os.kill(camera, signal.SIGCONT)  # it answers again, but it has left: training goes on
-        code = train.wait(timeout=240)
+        wait_for(lambda: 'rejoined the fleet' in train.output() or not train.is_running(), 120,
+                 what='robot 1 rejoining the fleet')
+        train.interrupt()
+        code = train.wait(timeout=60)
     finally:
         if camera is not None:
             with contextlib.suppress(ProcessLookupError):
@@ -202,12 +206,23 @@ def test_a_robot_that_stops_answering_leaves_the_fleet(tmp_path):
     assert 'after 2 resets in a row; 1 of 2 left' in output, output
     # Answering again after SIGCONT, it rejoins.
     assert '/robot_1 rejoined the fleet; 2 of 2 robots' in output, output
-    assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] == 700
+    assert 'stopped by SIGINT' in output, output
+
+
+def whole_episodes_after_the_cut(rows: list, robot: str) -> list:
+    """Return the robot's episodes that ran to their step limit after its first cut-off one."""
+    cut = next((index for index, row in enumerate(rows) if row['robot'] == robot
+                and (row['terminated'], row['truncated']) == ('0', '0')), None)
+    if cut is None:
+        return []
+    return [row for row in rows[cut + 1:] if row['robot'] == robot and row['truncated'] == '1']
 
 
 def test_a_simulator_restarted_under_the_same_namespace_rejoins_the_fleet(tmp_path):
     run_dir = tmp_path / 'run'
-    train = start_fleet(run_dir, 1500)
+    # A budget no test reaches: how long the restarted simulator takes to rejoin depends on the
+    # machine, so the run is stopped with Ctrl-C once robot 1 has driven a whole episode on it.
+    train = start_fleet(run_dir, 100_000)
     restarted = None
     try:
         kill_simulator_mid_episode(train, run_dir)
@@ -216,7 +231,11 @@ def test_a_simulator_restarted_under_the_same_namespace_rejoins_the_fleet(tmp_pa
         restarted = NodeProcess('fwmr_sim', 'fwmr_sim', [
             '--ros-args', '-r', '__ns:=/robot_1', '-r', '/clock:=/robot_1/clock'],
             parameters={'mode': 'lockstep'}, log_dir=tmp_path / 'restarted')
-        code = train.wait(timeout=240)
+        wait_for(lambda: whole_episodes_after_the_cut(episode_rows(run_dir), '1')
+                 or not train.is_running(), 240,
+                 what='a whole episode of robot 1 on the restarted simulator')
+        train.interrupt()
+        code = train.wait(timeout=60)
     finally:
         train.stop()
         if restarted is not None:
@@ -225,7 +244,5 @@ def test_a_simulator_restarted_under_the_same_namespace_rejoins_the_fleet(tmp_pa
     assert code == 0, output
     assert '/robot_1 rejoined the fleet; 2 of 2 robots' in output, output
     rows = episode_rows(run_dir)
-    cut = next(index for index, row in enumerate(rows)
-               if row['robot'] == '1' and (row['terminated'], row['truncated']) == ('0', '0'))
-    # After the rejoin robot 1 drives whole episodes again on the new simulator.
-    assert any(row['robot'] == '1' and row['truncated'] == '1' for row in rows[cut + 1:]), rows
+    assert whole_episodes_after_the_cut(rows, '1'), rows
+    assert load_checkpoint(run_dir / 'last.pt')['agent']['steps'] >= int(rows[-1]['total_steps'])

@@ -35,12 +35,15 @@ def test_vns_follower_laps_the_default_track(ros_node, tmp_path):
     processes = [NodeProcess('fwmr_sim', 'fwmr_sim', log_dir=tmp_path,
                              parameters={'mode': 'lockstep', 'track': 'default'})]
     try:
-        # The simulator repeats its first step until answered: once the listener has it, the
-        # ros_node misses no step of the episode.
+        # The simulator repeats its first step until answered, and the follower answers: once
+        # the ros_node hears the first step's truth and error, it misses no step of the episode
+        # (on a busy machine discovery between two processes can take seconds).
         spin_until(ros_node, lambda: truth, START_TIMEOUT_S, 'the first ground truth')
-        for executable in ('line_camera', 'vns_follower'):
-            processes.append(NodeProcess('line_camera', executable, log_dir=tmp_path,
-                                         parameters={'use_sim_time': True}))
+        processes.append(NodeProcess('line_camera', 'line_camera', log_dir=tmp_path,
+                                     parameters={'use_sim_time': True}))
+        spin_until(ros_node, lambda: errors, START_TIMEOUT_S, 'the first line error')
+        processes.append(NodeProcess('line_camera', 'vns_follower', log_dir=tmp_path,
+                                     parameters={'use_sim_time': True}))
         spin_until(ros_node, lambda: len(errors) > 10, START_TIMEOUT_S, 'the robot moving')
         spin_until(ros_node, lambda: truth and truth[-1].point.z >= 1.0, LAP_TIMEOUT_S,
                    'one full lap')
