@@ -40,22 +40,20 @@ class HeldOutRounds:
             self._next_step = interval * (steps // interval + 1)
 
     def start_when_due(self, steps: int, wall_time_s: float,
-                       payload: Callable[[], dict]) -> str | None:
+                       payload: Callable[[], dict]) -> None:
         """
         Snapshot ``payload()`` and evaluate it once the interval has passed.
 
-        Return a notice when the evaluation is skipped because the one before still runs.
+        One that falls due while the one before still runs waits for it, and starts at the
+        first step after that one is collected: none is lost, and the next falls due at the
+        next multiple of ``eval_interval``.
         """
-        if self.evaluator is None or steps < self._next_step:
-            return None
-        self._next_step += self.config.eval_interval
-        if self.evaluator.busy:
-            return (f'held-out evaluation at step {steps:,} skipped: the one before is still '
-                    'running (raise eval_interval)')
+        if self.evaluator is None or steps < self._next_step or self.evaluator.busy:
+            return
+        self._next_step = self.config.eval_interval * (steps // self.config.eval_interval + 1)
         snapshot = save_checkpoint(self.directory / f'step_{steps}.pt', payload())
         self.evaluator.start(self.count, steps, wall_time_s, snapshot)
         self.count += 1
-        return None
 
     def collect(self, log: RunLog, best_path: Path, timeout_s: float = 0.0) -> str | None:
         """Log a finished evaluation, keep its snapshot at ``best_path`` when it ranks first."""

@@ -233,9 +233,7 @@ class TrainingSession:
         if self.steps >= self._next_checkpoint:
             self._next_checkpoint += self.config.checkpoint_interval
             self.save()
-        notice = self._held_out.start_when_due(self.steps, self.wall_time_s, self._payload)
-        if notice:
-            self._notices.append(notice)
+        self._held_out.start_when_due(self.steps, self.wall_time_s, self._payload)
 
     def abort_episode(self, reason: str = 'cut off', robot: int = 0) -> None:
         """
@@ -315,7 +313,14 @@ class TrainingSession:
         return self._held_out.first_all_lapped
 
     def finish_evaluation(self, timeout_s: float = FINAL_EVALUATION_TIMEOUT_S) -> None:
-        """Wait (up to ``timeout_s``) for the running evaluation and log it (end of a run)."""
+        """
+        Log the running evaluation and the one still due, each waited for up to ``timeout_s``.
+
+        At the end of a run: the last policy is evaluated even when its evaluation fell due
+        while the one before still ran.
+        """
+        self._collect_evaluation(timeout_s)
+        self._held_out.start_when_due(self.steps, self.wall_time_s, self._payload)
         self._collect_evaluation(timeout_s)
 
     def take_notices(self) -> list[str]:

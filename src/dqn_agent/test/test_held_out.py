@@ -130,6 +130,37 @@ def test_best_pt_follows_laps_first_then_rmse_and_survives_a_resume(tmp_path):
     assert [row['evaluation'] for row in rows[-2:]] == ['3', '3']
 
 
+def test_an_evaluation_due_while_the_one_before_runs_is_late_not_lost(tmp_path):
+    run = tmp_path / 'run'
+    config = small_config(eval_interval=30, eval_tracks=['a'], total_steps=10**6,
+                          checkpoint_interval=10**6)
+    session = TrainingSession(config, run)
+    evaluator = ScriptedEvaluator(session._held_out.directory,
+                                  [[outcome(1, 20.0 - index, 'a')] for index in range(4)])
+    session._held_out.evaluator = evaluator
+    try:
+        toy = ToyLine(4)
+        train_until(session, toy, 30)
+        evaluator.busy = True  # the evaluation of step 30 runs past steps 60 and 75
+        train_until(session, toy, 75)
+        evaluator.busy = False
+        session._collect_evaluation()
+        train_until(session, toy, 76)  # the one due at 60 starts at the next step
+        session._collect_evaluation()
+        train_until(session, toy, 90)  # and the next falls due on the schedule
+        session._collect_evaluation()
+        evaluator.busy = True  # the run ends while it runs: the last policy is still owed
+        train_until(session, toy, 120)
+        evaluator.busy = False
+        session.finish_evaluation()
+    finally:
+        session.close()
+    rows = read_rows(run / EVAL_CSV)
+    assert [int(row['total_steps']) for row in rows] == [30, 76, 90, 120]
+    assert [row['evaluation'] for row in rows] == ['0', '1', '2', '3']
+    assert load_checkpoint(run / BEST_CHECKPOINT)['agent']['steps'] == 120
+
+
 def test_scores_rank_laps_before_rmse_and_a_blind_track_last():
     def score(*outcomes) -> tuple:
         return EvaluationRound(0, 0, 0.0, outcomes).score
