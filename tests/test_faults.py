@@ -66,6 +66,15 @@ def malformed_images(header) -> list:
     return [wrong_encoding, wrong_size, zero_size, truncated]
 
 
+def send_until_measured(ros_node, publisher, image: Image, errors: list) -> None:
+    """Publish ``image`` until a /line_error with its stamp arrives (best effort drops some)."""
+    deadline = time.monotonic() + 30.0
+    while not any(msg.header.stamp == image.header.stamp for msg in errors):
+        assert time.monotonic() < deadline, f'no /line_error for the frame of {image.header.stamp}'
+        publisher.publish(image)
+        rclpy.spin_once(ros_node, timeout_sec=0.2)
+
+
 def test_image_flood_with_malformed_frames(ros_node, tmp_path):
     errors = []
     ros_node.create_subscription(PointStamped, '/line_error', errors.append, 100)
@@ -75,12 +84,7 @@ def test_image_flood_with_malformed_frames(ros_node, tmp_path):
                  what='line_camera subscribed')
         header = Image().header
         valid = ndarray_to_image(line_frame(vertical_line(280.0)), 'rgb8', header)
-        # Best effort: the first frames may go before the match completes, so keep sending.
-        deadline = time.monotonic() + 30.0
-        while not errors and time.monotonic() < deadline:
-            publisher.publish(valid)
-            rclpy.spin_once(ros_node, timeout_sec=0.2)
-        assert errors, 'no /line_error for a valid frame within 30 s'
+        send_until_measured(ros_node, publisher, valid, errors)
         memory_before = resident_kib(camera.pid)
         bad = malformed_images(header)
         sent, started = 0, time.monotonic()
@@ -96,10 +100,7 @@ def test_image_flood_with_malformed_frames(ros_node, tmp_path):
         time.sleep(0.5)
         for stamp in range(5):
             valid.header.stamp.sec = 1000 + stamp
-            publisher.publish(valid)
-            spin_until(ros_node, lambda: any(msg.header.stamp.sec == 1000 + stamp
-                                             for msg in errors), 10,
-                       what='perception after the flood')
+            send_until_measured(ros_node, publisher, valid, errors)
         assert camera.is_running()
         memory_growth = resident_kib(camera.pid) - memory_before
         log = camera.output()
@@ -112,6 +113,12 @@ def test_image_flood_with_malformed_frames(ros_node, tmp_path):
     assert memory_growth < 50_000, f'resident memory grew by {memory_growth} KiB'
 
 
+def wait_for_command_subscriber(ros_node, commands) -> None:
+    """Spin until the simulator has matched ``commands``: a command sent before is lost."""
+    spin_until(ros_node, lambda: commands.get_subscription_count() > 0, 30,
+               what='the simulator subscribing to /cmd_vel')
+
+
 def test_bad_and_missing_commands_never_move_the_robot_out_of_limits(ros_node, tmp_path):
     odometry = []
     ros_node.create_subscription(Odometry, '/odom', odometry.append, 100)
@@ -120,6 +127,7 @@ def test_bad_and_missing_commands_never_move_the_robot_out_of_limits(ros_node, t
                   'max_angular_speed': MAX_ANGULAR, 'cmd_timeout': 0.3}
     with NodeProcess('fwmr_sim', 'fwmr_sim', parameters=parameters, log_dir=tmp_path) as sim:
         spin_until(ros_node, lambda: odometry, 30, what='odometry')
+        wait_for_command_subscriber(ros_node, commands)
         for value in (math.nan, math.inf, -math.inf, 1e308, -1e308, 5.0):
             deadline = time.monotonic() + 0.4
             while time.monotonic() < deadline:
@@ -149,6 +157,7 @@ def test_commands_are_clipped_to_the_limits(ros_node, tmp_path):
                   'max_angular_speed': MAX_ANGULAR}
     with NodeProcess('fwmr_sim', 'fwmr_sim', parameters=parameters, log_dir=tmp_path):
         spin_until(ros_node, lambda: odometry, 30, what='odometry')
+        wait_for_command_subscriber(ros_node, commands)
         for linear, angular in ((1e6, 0.0), (0.0, -1e6)):
             odometry.clear()
             deadline = time.monotonic() + 1.5
@@ -340,7 +349,10 @@ def test_state_images_of_a_wrong_kind_are_skipped_and_cut_the_episode_off(ros_no
                        for row in episode_rows(run_dir)[episodes_before:])
 
         stamp = Time(sec=1_000_000)  # frames of their own, far ahead of the simulator's
-        for _ in range(10):  # until one lands in an episode (not between two); best effort
+        deadline = time.monotonic() + 60.0
+        # Until one lands in an episode (not between two): best effort, and the run's row of
+        # the cut-off episode can come a while after on a busy machine.
+        while not cut_off() and time.monotonic() < deadline:
             for image in bad.values():  # the second of a kind is counted, not logged
                 stamp.sec += 1
                 image.header.stamp = stamp
@@ -350,8 +362,6 @@ def test_state_images_of_a_wrong_kind_are_skipped_and_cut_the_episode_off(ros_no
                 errors.publish(error)
                 states.publish(image)
                 time.sleep(0.3)
-            if cut_off():
-                break
         assert cut_off(), train.output()
         episodes_after = len(episode_rows(run_dir))
         wait_for(lambda: len(episode_rows(run_dir)) >= episodes_after + 3

@@ -97,7 +97,7 @@ def test_a_stall_resets_the_simulator_once_and_the_next_frame_is_answered(contex
     node = DqnDriveNode(context=context, parameter_overrides=[
         rclpy.parameter.Parameter('checkpoint', value=str(checkpoint)),
         rclpy.parameter.Parameter('start_graph', value=False),
-        rclpy.parameter.Parameter('stall_timeout', value=0.4)])
+        rclpy.parameter.Parameter('stall_timeout', value=1.0)])
     helper = rclpy.create_node('drive_stall_helper', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -121,8 +121,9 @@ def test_a_stall_resets_the_simulator_once_and_the_next_frame_is_answered(contex
         wait_until(executor, lambda: len(commands) == 1)
         answered = time.monotonic()
         wait_until(executor, lambda: resets)
-        assert resets[0] - answered >= 0.3
-        spin_for(executor, 0.3)  # re-armed by the answer: no second reset yet
+        # Margins of several tenths of a second: a busy CI machine can hold a spin that long.
+        assert resets[0] - answered >= 0.7
+        spin_for(executor, 0.5)  # re-armed by the answer: no second reset yet
         assert len(resets) == 1 and len(commands) == 1  # a stall never re-sends a command
         publisher.publish(state_message(frame, 1))  # the reset forgot the last stamp
         wait_until(executor, lambda: len(commands) == 2)

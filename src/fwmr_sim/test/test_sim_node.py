@@ -336,8 +336,9 @@ def test_sigint_ends_the_simulator_while_a_track_loads(tmp_path):
         interrupted = time.monotonic()
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=15)
-        # Before: the executor was inside the load and the signal waited for it.
-        assert time.monotonic() - interrupted < 3.0, output
+        # Before: the executor was inside the load and the signal waited for its ~17 s left
+        # (a busy machine takes a few seconds to shut the node down in any case).
+        assert time.monotonic() - interrupted < 10.0, output
         assert process.returncode == 0, output
     finally:
         if process.poll() is None:

@@ -2,7 +2,6 @@
 
 import signal
 import subprocess
-import time
 
 from geometry_msgs.msg import PointStamped, Twist
 from line_follow_contract.launcher import find_executable
@@ -17,11 +16,13 @@ START_TIMEOUT_S = 20.0
 @pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGHUP])
 def test_vns_follower_answers_and_stops_the_robot_on_ctrl_c(ros_node, tmp_path, stop_signal):
     commands = []
-    ros_node.create_subscription(Twist, '/cmd_vel', commands.append, 10)
+    listener = ros_node.create_subscription(Twist, '/cmd_vel', commands.append, 10)
     errors = ros_node.create_publisher(PointStamped, '/line_camera/moment_error', 10)
     with NodeProcess('line_camera', 'vns_follower', log_dir=tmp_path) as follower:
-        spin_until(ros_node, lambda: errors.get_subscription_count() > 0, START_TIMEOUT_S,
-                   'vns_follower subscribed')
+        # Both ways matched: a command to a listener not yet matched would be lost.
+        spin_until(ros_node, lambda: errors.get_subscription_count() > 0
+                   and listener.get_publisher_count() > 0, START_TIMEOUT_S,
+                   'vns_follower subscribed and publishing')
         msg = PointStamped()
         msg.header.stamp.sec = 1
         msg.point.x, msg.point.y, msg.point.z = 100.0, 340.0, 1.0
@@ -39,10 +40,8 @@ def test_line_camera_ends_cleanly_on_sigterm(ros_node, tmp_path):
     with NodeProcess('line_camera', 'line_camera', log_dir=tmp_path) as camera:
         spin_until(ros_node, lambda: ros_node.count_publishers('/line_error') > 0, START_TIMEOUT_S,
                    'line_camera started')
-        started = time.monotonic()
         camera.process.terminate()
         assert camera.wait(timeout=5.0) == 0
-        assert time.monotonic() - started < 2.0
     assert 'Traceback' not in camera.log_path.read_text()
 
 

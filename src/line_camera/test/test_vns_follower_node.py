@@ -122,10 +122,10 @@ def test_huge_and_infinite_errors_give_commands_within_the_limits(graph):
 
 
 def test_stall_calls_the_reset_service_once_per_timeout():
-    graph = Graph(stall_timeout=0.3)
+    graph = Graph(stall_timeout=0.6)
     try:
         graph.spin_until(lambda: graph.resets >= 1, 'reset called', timeout=5.0)
-        graph.spin_for(0.1)
+        graph.spin_for(0.2)
         assert graph.resets == 1
         graph.answer(0.0, 1)
         graph.spin_until(lambda: graph.resets >= 2, 'reset called again', timeout=5.0)

@@ -71,9 +71,14 @@ class Loop:
         self.peer.destroy_node()
 
 
+# Margins of several tenths of a second around each stall: a busy CI machine can hold a
+# spin that long.
+STALL_TIMEOUT_S = 1.0
+
+
 @pytest.fixture
 def loop(context):
-    running = Loop(context, stall_timeout=0.4)
+    running = Loop(context, stall_timeout=STALL_TIMEOUT_S)
     yield running
     running.close()
 
@@ -96,10 +101,10 @@ def test_a_stall_calls_the_reset_service_once_and_rearms_on_its_answer(loop):
     loop.controller.on_frame(1)
     started = time.monotonic()
     loop.spin_until(lambda: loop.reset_calls, 'a reset after the stall')
-    assert loop.reset_calls[0] - started >= 0.4
+    assert loop.reset_calls[0] - started >= 0.9 * STALL_TIMEOUT_S
     assert loop.controller.resets == 1
     assert loop.controller.last_stamp_ns is None  # the same stamp is new again
-    loop.spin_for(0.3)
+    loop.spin_for(0.5 * STALL_TIMEOUT_S)
     assert len(loop.reset_calls) == 1
     loop.controller.on_frame(1)
     loop.spin_until(lambda: len(loop.commands) == 2, 'the answer after the reset')

@@ -16,7 +16,6 @@ from ros2cli_support import (EXPECTED_DIR, finish, load_reference, normalize, re
 
 # ros2cli ends a verb interrupted by Ctrl-C with exit status signal.SIGINT.
 INTERRUPTED = 2
-WAIT_S = 3.0
 MESSAGE_TIMEOUT_S = 15.0
 ECHO_REFERENCES = ['echo_string', 'echo_float', 'echo_twist', 'echo_point', 'echo_field',
                    'echo_image_small', 'echo_image_big', 'echo_diagnostics']
@@ -79,7 +78,11 @@ def test_echo_of_an_unknown_topic_without_type_fails_as_ros2cli(reference_graph)
 
 def test_echo_with_a_type_waits_for_a_publisher_and_ends_cleanly_on_ctrl_c(reference_graph):
     process = start_ros2('topic', 'echo', '/nonexistent', 'std_msgs/msg/String', '--once')
-    time.sleep(WAIT_S)
+    # Waiting, not still starting up: its subscription is in the graph (a Ctrl-C during its
+    # imports would end it with a traceback).
+    deadline = time.monotonic() + MESSAGE_TIMEOUT_S
+    while 'Subscription count: 1' not in run_ros2('topic', 'info', '/nonexistent').stdout:
+        assert time.monotonic() < deadline, 'the echo never subscribed'
     assert process.poll() is None, 'it should still be waiting for a message'
     result = stop(process)
     assert result.returncode == INTERRUPTED
@@ -171,8 +174,10 @@ def test_echo_options_shape_the_yaml(reference_graph):
 def test_pub_once_reaches_a_subscriber_in_another_process(reference_graph):
     listener = start_ros2('topic', 'echo', '/greeting', 'std_msgs/msg/String', '--once')
     try:
-        talker = run_ros2('topic', 'pub', '--once', '/greeting', 'std_msgs/msg/String',
-                          '--stdin', stdin_text='{data: hi there}\n')
+        # Matched on the talker's side is not yet on the listener's: a reliable writer that
+        # stays a while longer resends to a listener that hears of it late.
+        talker = run_ros2('topic', 'pub', '--once', '--keep-alive', '3', '/greeting',
+                          'std_msgs/msg/String', '--stdin', stdin_text='{data: hi there}\n')
         received = listener.communicate(timeout=MESSAGE_TIMEOUT_S)
     finally:
         if listener.poll() is None:

@@ -26,10 +26,15 @@ STOP_TIMEOUT_S = 10.0
 # (see the README's "Inspect a running graph").
 WHOLE_GRAPH = ('--spin-time', '3.5')
 # node info too: a participant's endpoints can arrive in several batches.
-CAPTURED = {'node_info': WHOLE_GRAPH, 'param_get': (), 'param_list': WHOLE_GRAPH}
-EXPECTED = {'param_describe': (), 'param_list_types': (), 'param_dump': (), 'param_set': (),
-            'param_set_refused': (), 'param_get_unknown_node': (), 'node_info_unknown': (),
-            'topic_type': (), 'topic_find': WHOLE_GRAPH}
+# A dozen commands starting at once on 2 busy cores can take longer than the default wait to
+# discover their node: --timeout (ros2param's own option) gives them that time; it ends as soon
+# as the node is found.
+NODE_WAIT = ('--timeout', '15')
+CAPTURED = {'node_info': WHOLE_GRAPH, 'param_get': NODE_WAIT, 'param_list': WHOLE_GRAPH}
+EXPECTED = {'param_describe': NODE_WAIT, 'param_list_types': (), 'param_dump': NODE_WAIT,
+            'param_set': NODE_WAIT, 'param_set_refused': NODE_WAIT,
+            'param_get_unknown_node': (), 'node_info_unknown': (), 'topic_type': (),
+            'topic_find': WHOLE_GRAPH}
 INTERFACE_EXPECTED = ['interface_show', 'interface_show_srv', 'interface_show_no_comments',
                       'interface_package']
 PROBE = '/param_probe'
@@ -138,10 +143,8 @@ def test_param_set_is_refused_by_the_node_on_stderr(graph_runs):
 
 
 def test_param_set_goes_through_the_node_callbacks(project_graph):
-    # Independent commands run side by side; the value read back is checked after. Three
-    # starting at once on a busy machine can take longer than the default wait to discover the
-    # node: --timeout (ros2param's own option) gives them that time.
-    runs = {name: start_ros2('param', *arguments, '--timeout', '15') for name, arguments in {
+    # Independent commands run side by side; the value read back is checked after.
+    runs = {name: start_ros2('param', *arguments, *NODE_WAIT) for name, arguments in {
         'applied': ('set', '/fwmr_sim', 'track', 'seed:7'),
         'refused': ('set', '/fwmr_sim', 'image_width', '100'),
         'unchanged': ('get', '/fwmr_sim', 'image_width', '--hide-type')}.items()}
