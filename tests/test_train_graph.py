@@ -146,6 +146,13 @@ def kill_simulator_mid_episode(train: NodeProcess, run_dir: Path) -> None:
     os.kill(namespaced_child(train.pid, 'fwmr_sim', '/robot_1'), signal.SIGKILL)
 
 
+def interrupt_once(train: NodeProcess, condition, timeout: float, what: str) -> int:
+    """Wait until ``condition()`` holds (or the run ends), then Ctrl-C; return the exit code."""
+    wait_for(lambda: condition() or not train.is_running(), timeout, what=what)
+    train.interrupt()
+    return train.wait(timeout=60)
+
+
 def test_a_fleet_trains_on_when_one_robots_simulator_is_killed(tmp_path):
     run_dir = tmp_path / 'run'
     train = start_fleet(run_dir, 900)
@@ -191,10 +198,8 @@ def test_a_robot_that_stops_answering_leaves_the_fleet(tmp_path):
         wait_for(lambda: 'left the fleet' in train.output() or not train.is_running(), 60,
                  what='robot 1 leaving the fleet')
         os.kill(camera, signal.SIGCONT)  # it answers again, but it has left: training goes on
-        wait_for(lambda: 'rejoined the fleet' in train.output() or not train.is_running(), 120,
-                 what='robot 1 rejoining the fleet')
-        train.interrupt()
-        code = train.wait(timeout=60)
+        code = interrupt_once(train, lambda: 'rejoined the fleet' in train.output(), 120,
+                              'robot 1 rejoining the fleet')
     finally:
         if camera is not None:
             with contextlib.suppress(ProcessLookupError):
@@ -231,11 +236,9 @@ def test_a_simulator_restarted_under_the_same_namespace_rejoins_the_fleet(tmp_pa
         restarted = NodeProcess('fwmr_sim', 'fwmr_sim', [
             '--ros-args', '-r', '__ns:=/robot_1', '-r', '/clock:=/robot_1/clock'],
             parameters={'mode': 'lockstep'}, log_dir=tmp_path / 'restarted')
-        wait_for(lambda: whole_episodes_after_the_cut(episode_rows(run_dir), '1')
-                 or not train.is_running(), 240,
-                 what='a whole episode of robot 1 on the restarted simulator')
-        train.interrupt()
-        code = train.wait(timeout=60)
+        code = interrupt_once(
+            train, lambda: whole_episodes_after_the_cut(episode_rows(run_dir), '1'), 240,
+            'a whole episode of robot 1 on the restarted simulator')
     finally:
         train.stop()
         if restarted is not None:

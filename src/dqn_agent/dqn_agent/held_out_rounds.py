@@ -32,12 +32,11 @@ class HeldOutRounds:
 
     def schedule(self, steps: int) -> None:
         """Schedule evaluations after ``steps`` trained steps (none with ``eval_interval`` 0)."""
-        interval = self.config.eval_interval
-        if interval:
+        if self.config.eval_interval:
             self.evaluator = HeldOutEvaluator(self.directory, self.config.eval_tracks,
                                               self.config.eval_max_steps)
             self.directory.mkdir(exist_ok=True)
-            self._next_step = interval * (steps // interval + 1)
+            self._next_step = self._due_after(steps)
 
     def start_when_due(self, steps: int, wall_time_s: float,
                        payload: Callable[[], dict]) -> None:
@@ -50,10 +49,14 @@ class HeldOutRounds:
         """
         if self.evaluator is None or steps < self._next_step or self.evaluator.busy:
             return
-        self._next_step = self.config.eval_interval * (steps // self.config.eval_interval + 1)
+        self._next_step = self._due_after(steps)
         snapshot = save_checkpoint(self.directory / f'step_{steps}.pt', payload())
         self.evaluator.start(self.count, steps, wall_time_s, snapshot)
         self.count += 1
+
+    def _due_after(self, steps: int) -> int:
+        """Return the first multiple of ``eval_interval`` after ``steps``."""
+        return self.config.eval_interval * (steps // self.config.eval_interval + 1)
 
     def collect(self, log: RunLog, best_path: Path, timeout_s: float = 0.0) -> str | None:
         """Log a finished evaluation, keep its snapshot at ``best_path`` when it ranks first."""
