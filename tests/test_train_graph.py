@@ -117,6 +117,23 @@ def test_ctrl_c_saves_before_exiting(tmp_path):
     assert not list(run_dir.glob('*.tmp*')), 'a temporary checkpoint file was left behind'
 
 
+def test_a_run_refuses_to_start_beside_a_simulator_already_on_its_domain(tmp_path):
+    run_dir = tmp_path / 'run'
+    with NodeProcess('fwmr_sim', 'fwmr_sim', parameters={'mode': 'lockstep'},
+                     log_dir=tmp_path / 'other') as other:
+        wait_for(lambda: 'lockstep on track' in other.output() or not other.is_running(), 60,
+                 what='the other simulator')
+        with start_train(run_dir, 400) as train:
+            code = train.wait(timeout=60)
+        assert other.is_running()
+    output = train.output()
+    assert code == 1, output
+    assert 'error: /fwmr_sim already runs on ROS_DOMAIN_ID=' in output, output
+    assert 'through --attach' in output
+    assert not (run_dir / 'last.pt').exists()
+    assert not (run_dir / 'logs' / 'fwmr_sim.log').exists()  # it started no graph of its own
+
+
 def namespaced_child(pid: int, executable: str, namespace: str) -> int:
     """Return the pid of the child of ``pid`` running ``executable`` in ``namespace``."""
     for task in Path(f'/proc/{pid}/task').iterdir():

@@ -42,6 +42,10 @@ from .train_node import DqnTrainNode, PARAMETERS
 from .training import TrainingSession
 
 STARTUP_TIMEOUT_S = 60.0
+# How long after its node appears a new run looks for a graph already on its domain: with
+# localhost discovery a new participant can hear of the others only at their next periodic
+# announcement (every 3 s in Fast DDS; 2.0 s measured). Setting up the session overlaps it.
+GRAPH_CHECK_S = 3.5
 ERROR_LOG = 'dqn_agent_error.log'
 
 
@@ -146,6 +150,31 @@ def _fleet(node: DqnTrainNode, session: TrainingSession, namespaces: list,
     return fleet
 
 
+def _refuse_a_running_graph(node: DqnTrainNode, namespaces: list, since: float) -> None:
+    """
+    Raise TrainingError when a simulator this run would start already runs on its domain.
+
+    Looks until ``GRAPH_CHECK_S`` after ``since`` (``time.monotonic()`` when ``node`` was
+    made). Two simulators on one /cmd_vel each step on the other run's commands, and both runs
+    learn from frames that are not their own, without an error anywhere.
+    """
+    wanted = {f'{namespace}/fwmr_sim' for namespace in namespaces}
+    deadline = since + GRAPH_CHECK_S
+    while True:
+        running = {f"{namespace.rstrip('/')}/{name}"
+                   for name, namespace in node.get_node_names_and_namespaces()}
+        if wanted & running:
+            raise TrainingError(
+                f'{", ".join(sorted(wanted & running))} already runs on ROS_DOMAIN_ID='
+                f'{os.environ.get("ROS_DOMAIN_ID", "0")} (another training, or a graph started '
+                "by hand): its simulator would take this run's commands. Stop it, give this run "
+                'a domain of its own (ROS_DOMAIN_ID=N ros2 run dqn_agent train), or train with '
+                'that graph through --attach')
+        if time.monotonic() >= deadline:
+            return
+        time.sleep(0.1)
+
+
 def main(args=None) -> int:
     """Run a training job; return the process exit code."""
     argv = sys.argv if args is None else args
@@ -171,6 +200,7 @@ def main(args=None) -> int:
         run_dir = choose_run_dir(options.run_dir, options.resume)
         resume = options.resume is not None
         node = DqnTrainNode(config_preset=options.preset)
+        discovery_started = time.monotonic()
         config = load_run_config(run_dir) if resume else node.config
         if resume and node.config.total_steps != preset(options.preset).total_steps:
             # A resumed run keeps its own settings; only an explicit total_steps extends it.
@@ -183,6 +213,8 @@ def main(args=None) -> int:
 
         torch.set_num_threads(config.torch_threads)
         session = TrainingSession(config, run_dir, resume=resume)
+        if options.attach is None:
+            _refuse_a_running_graph(node, namespaces, discovery_started)
         state = f'resumed at step {session.steps}' if resume else 'new run'
         bar.message(f'run directory: {run_dir} ({state}); '
                     f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
