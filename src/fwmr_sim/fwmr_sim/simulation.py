@@ -180,7 +180,6 @@ class FwmrSimulation:
         self.track = track
         self.config = config or SimConfig()
         self.camera = self._nominal_camera = self.config.camera_model()
-        self._work_dir = tempfile.TemporaryDirectory(prefix='fwmr_sim_')
         self._client = direct_client()
         try:
             self._build_world()
@@ -219,16 +218,19 @@ class FwmrSimulation:
             sample = own.line_mask[::7, ::7]
             grey = own.image[::7, ::7]
             self._levels = (float(np.median(grey[sample])), float(np.median(grey[~sample])))
-        floor_body = client.createMultiBody(
-            baseMass=0.0,
-            baseCollisionShapeIndex=client.createCollisionShape(pybullet.GEOM_PLANE),
-            baseVisualShapeIndex=floor_visual_shape(client, self.floor, self._work_dir.name))
+        # PyBullet reads the floor's mesh and texture files while they load, so they live only
+        # as long as that: a simulator killed later leaves no files behind.
+        with tempfile.TemporaryDirectory(prefix='fwmr_sim_') as work_dir:
+            floor_body = client.createMultiBody(
+                baseMass=0.0,
+                baseCollisionShapeIndex=client.createCollisionShape(pybullet.GEOM_PLANE),
+                baseVisualShapeIndex=floor_visual_shape(client, self.floor, work_dir))
+            self._renderer = make_renderer(config.renderer, client, self.camera, self.floor,
+                                           floor_body, work_dir)
         client.changeDynamics(floor_body, -1, lateralFriction=robot.FLOOR_FRICTION)
         self._robot = robot.SkidSteerRobot(client)
         self._body: robot.BodyState | None = None
         self._camera_pose: CameraPose | None = None
-        self._renderer = make_renderer(config.renderer, client, self.camera, self.floor,
-                                       floor_body, self._work_dir.name)
         for _ in range(round(SETTLE_TIME * config.physics_rate)):
             client.stepSimulation()
         self._rest_state = client.saveState()
@@ -371,11 +373,10 @@ class FwmrSimulation:
             lap_fraction=lap_fraction)
 
     def close(self) -> None:
-        """Shut the physics server down and delete the temporary files."""
+        """Shut the physics server down."""
         if self._client is not None:
             self._client.disconnect()
             self._client = None
-        self._work_dir.cleanup()
 
     def __enter__(self) -> 'FwmrSimulation':
         return self

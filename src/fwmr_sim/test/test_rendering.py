@@ -12,9 +12,10 @@ Measured: 0.6 levels, 98.7 % within 16 levels, shift 0.01 px.
 """
 
 import math
+import tempfile
 
 from fwmr_sim import robot
-from fwmr_sim.rendering import FastFloorRenderer
+from fwmr_sim.rendering import FastFloorRenderer, RENDERERS
 from fwmr_sim.simulation import FLOOR_GREY, FwmrSimulation, SimConfig
 from line_camera.perception import measure_line, to_gray
 import numpy as np
@@ -120,6 +121,15 @@ def test_fast_and_tiny_renderers_give_the_same_picture(track, sim):
             fast_line, tiny_line = measure_line(fast_frame), measure_line(tiny_frame)
             assert fast_line.seen and tiny_line.seen, pose
             assert fast_line.error_px == pytest.approx(tiny_line.error_px, abs=3.0), pose
+
+
+@pytest.mark.parametrize('renderer', RENDERERS)
+def test_a_built_world_keeps_no_temporary_files(track, renderer, tmp_path, monkeypatch):
+    # A simulator killed with SIGKILL deletes nothing, so its floor files must be gone by then.
+    monkeypatch.setattr(tempfile, 'tempdir', str(tmp_path))
+    with FwmrSimulation(track, SimConfig(renderer=renderer)) as simulation:
+        assert list(tmp_path.iterdir()) == []
+        assert measure_line(simulation.render()).seen
 
 
 def expected_line_error(camera, pose, offset, line_width):

@@ -37,12 +37,10 @@ class BandwidthMeter:
         rate = sum(sizes) / (now_s - self.arrivals[0][0])
         limit, unit, scale, spec = next(entry for entry in _UNITS if rate < entry[0])
 
-        def shown(value: float) -> str:
-            return f'{value / scale:{spec}} {unit}'
-
-        return (f'{shown(rate)}/s from {len(sizes)} messages\n\tMessage size mean: '
-                f'{shown(sum(sizes) / len(sizes))} min: {shown(min(sizes))} '
-                f'max: {shown(max(sizes))}')
+        mean, smallest, largest = (f'{value / scale:{spec}} {unit}' for value in (
+            sum(sizes) / len(sizes), min(sizes), max(sizes)))
+        return (f'{rate / scale:{spec}} {unit}/s from {len(sizes)} messages\n'
+                f'\tMessage size mean: {mean} min: {smallest} max: {largest}')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
