@@ -170,7 +170,7 @@ def test_missing_corrupt_or_crafted_checkpoint_exits_1_with_a_clear_message(
     assert 'Traceback' not in result.stderr
 
 
-def test_drive_executable_drives_then_stops_with_a_zero_twist(context, checkpoint):
+def test_drive_executable_drives_then_stops_with_a_zero_twist(context, checkpoint, tmp_path):
     helper = rclpy.create_node('drive_process_helper', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(helper)
@@ -178,8 +178,8 @@ def test_drive_executable_drives_then_stops_with_a_zero_twist(context, checkpoin
     helper.create_subscription(Twist, '/cmd_vel', commands.append, 10)
     publisher = helper.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
     frame = np.full((84, 84), 200, dtype=np.uint8)
-    with NodeProcess('dqn_agent', 'drive', parameters={'checkpoint': str(checkpoint),
-                                                       'start_graph': False}) as drive:
+    with NodeProcess('dqn_agent', 'drive', log_dir=tmp_path,
+                     parameters={'checkpoint': str(checkpoint), 'start_graph': False}) as drive:
         try:
             second = 0
             deadline = time.monotonic() + 30.0

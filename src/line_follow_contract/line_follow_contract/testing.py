@@ -286,15 +286,19 @@ def clean_stale_shm(shm_dir: Path = SHM_DIR) -> list:
 
 
 class NodeProcess(ChildProcess):
-    """An installed ROS executable started by a test, its output in ``log_dir`` (or a temp dir)."""
+    """
+    An installed ROS executable started by a test, its output in ``log_dir``.
 
-    def __init__(self, package: str, executable: str, arguments: Sequence[str] = (),
-                 parameters: Optional[dict] = None, log_dir: Optional[Path] = None,
-                 env: Optional[dict] = None, preexec: Optional[Callable[[], None]] = None):
+    ``log_dir`` is the test's own (``tmp_path``): pytest keeps it for a failed test and
+    removes old ones, where a directory made here would stay behind.
+    """
+
+    def __init__(self, package: str, executable: str, arguments: Sequence[str] = (), *,
+                 log_dir: Path, parameters: Optional[dict] = None, env: Optional[dict] = None,
+                 preexec: Optional[Callable[[], None]] = None):
         spec = ChildSpec(f'{package}_{executable}', package, executable, dict(parameters or {}),
                          arguments, remap_node=False)
-        super().__init__(spec, log_dir or tempfile.mkdtemp(prefix='node_logs_'), env,
-                         preexec=preexec)
+        super().__init__(spec, log_dir, env, preexec=preexec)
         self.name = f'{package}/{executable}'
 
     def kill(self) -> None:
