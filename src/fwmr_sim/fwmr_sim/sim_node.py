@@ -69,6 +69,8 @@ RUNTIME_PARAMETERS = ('track', 'seed', 'reset_pose', 'use_sim_time')
 # Reliable with room for bursts: every lockstep command and every step's messages count.
 STEP_QOS = QoSProfile(depth=10)
 WARNING_THROTTLE_S = 5.0
+# How long a stop waits for the parameter services' thread to leave its wait (it wakes at once).
+PARAMETER_THREAD_JOIN_S = 2.0
 # Simulations kept for switching tracks (a PyBullet world and a floor texture, about 55 MB
 # each): the default training set of 8 track specs fits; past that the least recently used
 # one is closed, so a peer naming ever new tracks cannot grow the process without bound.
@@ -178,8 +180,9 @@ class FwmrSimNode(Node):
         ParameterService(self._parameter_view)
         self._parameter_executor = SingleThreadedExecutor(context=self.context)
         self._parameter_executor.add_node(self._parameter_host)
-        threading.Thread(target=self._spin_parameter_services, name='parameter services',
-                         daemon=True).start()
+        self._parameter_thread = threading.Thread(
+            target=self._spin_parameter_services, name='parameter services', daemon=True)
+        self._parameter_thread.start()
         self.start_episode()
         self.get_logger().info(
             f'{self.mode} on track {track.name!r} ({track.length:.2f} m), renderer '
@@ -354,9 +357,13 @@ class FwmrSimNode(Node):
 
     def destroy_node(self) -> None:
         """Close the simulations and the parameter services with the node."""
-        if hasattr(self, '_parameter_executor'):
-            # Not waited for: a track still loading there ends with the process.
+        if hasattr(self, '_parameter_thread'):
+            # The thread must be out of its wait before the node goes: a wait still running
+            # as the interpreter ends aborts the process ('terminate called without an active
+            # exception', exit code 134, on about half of the Ctrl-Cs). A track still loading
+            # there is not waited for: it ends with the process.
             self._parameter_executor.shutdown(timeout_sec=0.0)
+            self._parameter_thread.join(timeout=PARAMETER_THREAD_JOIN_S)
             self._parameter_host.destroy_node()
         with self._simulations_lock:
             for sim in self._simulations.values():

@@ -17,7 +17,7 @@ from fwmr_sim.track_yaml import save_track_yaml
 from geometry_msgs.msg import PointStamped, Twist, Vector3
 from line_follow_contract.image_conversion import image_to_rgb
 from line_follow_contract.settings import load_parameter_file, parameter_defaults
-from line_follow_contract.testing import parameter_overrides, PeerGraph
+from line_follow_contract.testing import NodeProcess, parameter_overrides, PeerGraph, wait_for
 from nav_msgs.msg import Odometry
 import pytest
 from rcl_interfaces.srv import SetParameters
@@ -344,3 +344,16 @@ def test_sigint_ends_the_simulator_while_a_track_loads(tmp_path):
         if process.poll() is None:
             process.kill()
         node.destroy_node()
+
+
+def test_ctrl_c_ends_an_idle_simulator_cleanly_every_time(tmp_path):
+    # The parameter services' thread, still waiting as the interpreter ended, aborted the
+    # process (exit code 134) on about half of the Ctrl-Cs: four in a row catch that.
+    for attempt in range(4):
+        with NodeProcess('fwmr_sim', 'fwmr_sim', parameters={'mode': 'lockstep'},
+                         log_dir=tmp_path / str(attempt)) as sim:
+            wait_for(lambda: 'lockstep on track' in sim.output() or not sim.is_running(), 60,
+                     what='the simulator started')
+            sim.process.send_signal(signal.SIGINT)
+            code = sim.wait(timeout=20)
+        assert code == 0, f'attempt {attempt}: {sim.output()}'
