@@ -12,7 +12,8 @@ A missing or unusable checkpoint is a clear error and exit code 1.
 Unless ``start_graph`` is false it also starts, as child processes, the simulator on ``track``
 (in ``mode``: ``realtime`` to watch, ``lockstep`` to run as fast as the computer allows) and
 line_camera, so one command drives a checkpoint on any built-in, seeded or YAML track; a child
-that dies ends the drive with exit code 1.
+that dies ends the drive with exit code 1. It refuses (exit code 1) to start them beside a
+simulator already running on its ROS domain, as ``train`` does.
 """
 
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from pathlib import Path
 import signal
 import sys
 import tempfile
+import time
 
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
 from line_follow_contract.launcher import ChildSpec, describe_exit
@@ -35,7 +37,7 @@ import torch
 from .checkpoint import CheckpointError
 from .config import NUMERICS_SETTINGS
 from .policy import GreedyPolicy
-from .supervisor import GraphSupervisor
+from .supervisor import GraphSupervisor, nodes_already_running
 
 NODE_NAME = 'dqn_drive'
 
@@ -70,6 +72,7 @@ class DqnDriveNode(LockstepController):
     """Greedy DQN driver: /line_camera/state in, /cmd_vel out, one command per frame."""
 
     def __init__(self, **kwargs) -> None:
+        discovery_started = time.monotonic()
         super().__init__(NODE_NAME, DriveSettings, **kwargs)
         settings = self.settings
         self.policy: GreedyPolicy | None = None
@@ -91,7 +94,18 @@ class DqnDriveNode(LockstepController):
         self.supervisor: GraphSupervisor | None = None
         self.child_failure = ''
         if settings.start_graph and self.policy is not None:
+            self._refuse_a_running_graph(discovery_started)
             self._start_graph(settings.track, settings.mode)
+
+    def _refuse_a_running_graph(self, since: float) -> None:
+        """Raise ValueError when the simulator this drive would start already runs."""
+        if nodes_already_running(self, {'/fwmr_sim'}, since):
+            raise ValueError(
+                f'/fwmr_sim already runs on ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")} '
+                '(a training, or a graph started by hand): the simulator this drive would '
+                'start would take its commands. Stop it, give this drive a domain of its own '
+                '(ROS_DOMAIN_ID=N ros2 run dqn_agent drive ...), or drive that graph with -p '
+                'start_graph:=false')
 
     def _start_graph(self, track: str, mode: str) -> None:
         log_dir = Path(tempfile.mkdtemp(prefix='dqn_drive_'))

@@ -10,9 +10,32 @@ children in order; each child is also told by the kernel to exit if the supervis
 from pathlib import Path
 import sys
 import threading
+import time
 from typing import Callable, IO, Optional, Sequence
 
 from line_follow_contract.launcher import ChildProcess, ChildSpec
+
+# How long a new node looks for the nodes a graph would start: with localhost discovery a new
+# participant can hear of the others only at their next periodic announcement, every 3 s in
+# Fast DDS (measured: 2.0 s for train, 3.05 s for drive, both after the node was made).
+GRAPH_CHECK_S = 4.5
+
+
+def nodes_already_running(node, names: set, since: float) -> set:
+    """
+    Return which of the fully qualified node ``names`` already run on ``node``'s domain.
+
+    Looks until ``GRAPH_CHECK_S`` after ``since`` (``time.monotonic()`` when ``node`` was made),
+    or until one is seen. A second simulator on the same /cmd_vel steps on the other graph's
+    commands, and both sides take frames that are not their own, without an error anywhere.
+    """
+    deadline = since + GRAPH_CHECK_S
+    while True:
+        running = {f"{namespace.rstrip('/')}/{name}"
+                   for name, namespace in node.get_node_names_and_namespaces()}
+        if names & running or time.monotonic() >= deadline:
+            return names & running
+        time.sleep(0.1)
 
 
 class GraphSupervisor:

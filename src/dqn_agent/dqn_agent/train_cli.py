@@ -36,16 +36,12 @@ from .learner_process import SUPERVISED_SIGNALS
 from .progress_bar import ProgressBar
 from .run_dir import choose_run_dir, load_run_config, TrainingError
 from .schedules import LearnerError
-from .supervisor import GraphSupervisor
+from .supervisor import GraphSupervisor, nodes_already_running
 from .train_graph import graph_children, robot_namespaces
 from .train_node import DqnTrainNode, PARAMETERS
 from .training import TrainingSession
 
 STARTUP_TIMEOUT_S = 60.0
-# How long after its node appears a new run looks for a graph already on its domain: with
-# localhost discovery a new participant can hear of the others only at their next periodic
-# announcement (every 3 s in Fast DDS; 2.0 s measured). Setting up the session overlaps it.
-GRAPH_CHECK_S = 3.5
 ERROR_LOG = 'dqn_agent_error.log'
 
 
@@ -151,28 +147,16 @@ def _fleet(node: DqnTrainNode, session: TrainingSession, namespaces: list,
 
 
 def _refuse_a_running_graph(node: DqnTrainNode, namespaces: list, since: float) -> None:
-    """
-    Raise TrainingError when a simulator this run would start already runs on its domain.
-
-    Looks until ``GRAPH_CHECK_S`` after ``since`` (``time.monotonic()`` when ``node`` was
-    made). Two simulators on one /cmd_vel each step on the other run's commands, and both runs
-    learn from frames that are not their own, without an error anywhere.
-    """
-    wanted = {f'{namespace}/fwmr_sim' for namespace in namespaces}
-    deadline = since + GRAPH_CHECK_S
-    while True:
-        running = {f"{namespace.rstrip('/')}/{name}"
-                   for name, namespace in node.get_node_names_and_namespaces()}
-        if wanted & running:
-            raise TrainingError(
-                f'{", ".join(sorted(wanted & running))} already runs on ROS_DOMAIN_ID='
-                f'{os.environ.get("ROS_DOMAIN_ID", "0")} (another training, or a graph started '
-                "by hand): its simulator would take this run's commands. Stop it, give this run "
-                'a domain of its own (ROS_DOMAIN_ID=N ros2 run dqn_agent train), or train with '
-                'that graph through --attach')
-        if time.monotonic() >= deadline:
-            return
-        time.sleep(0.1)
+    """Raise TrainingError when a simulator this run would start already runs on its domain."""
+    running = nodes_already_running(node, {f'{namespace}/fwmr_sim' for namespace in namespaces},
+                                    since)
+    if running:
+        raise TrainingError(
+            f'{", ".join(sorted(running))} already runs on ROS_DOMAIN_ID='
+            f'{os.environ.get("ROS_DOMAIN_ID", "0")} (another training, or a graph started '
+            "by hand): its simulator would take this run's commands. Stop it, give this run "
+            'a domain of its own (ROS_DOMAIN_ID=N ros2 run dqn_agent train), or train with '
+            'that graph through --attach')
 
 
 def main(args=None) -> int:
