@@ -17,7 +17,8 @@ import time
 
 from dqn_agent.checkpoint import load_checkpoint
 from dqn_agent.policy import GreedyPolicy
-from line_follow_contract.testing import child_processes, NodeProcess, wait_for
+from line_follow_contract.testing import (child_processes, NodeProcess, run_beside_a_simulator,
+                                          wait_for)
 import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -119,14 +120,7 @@ def test_ctrl_c_saves_before_exiting(tmp_path):
 
 def test_a_run_refuses_to_start_beside_a_simulator_already_on_its_domain(tmp_path):
     run_dir = tmp_path / 'run'
-    with NodeProcess('fwmr_sim', 'fwmr_sim', parameters={'mode': 'lockstep'},
-                     log_dir=tmp_path / 'other') as other:
-        wait_for(lambda: 'lockstep on track' in other.output() or not other.is_running(), 60,
-                 what='the other simulator')
-        with start_train(run_dir, 400) as train:
-            code = train.wait(timeout=60)
-        assert other.is_running()
-    output = train.output()
+    code, output = run_beside_a_simulator(lambda: start_train(run_dir, 400), tmp_path / 'other')
     assert code == 1, output
     assert 'error: /fwmr_sim already runs on ROS_DOMAIN_ID=' in output, output
     assert 'through --attach' in output

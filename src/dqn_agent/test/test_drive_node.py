@@ -13,7 +13,7 @@ from dqn_agent.training import TrainingSession
 from geometry_msgs.msg import Twist
 from line_follow_contract.image_conversion import ndarray_to_image
 from line_follow_contract.settings import load_parameter_file, parameter_defaults
-from line_follow_contract.testing import NodeProcess, wait_for
+from line_follow_contract.testing import NodeProcess, run_beside_a_simulator
 import numpy as np
 import pytest
 import rclpy
@@ -203,15 +203,9 @@ def test_drive_executable_drives_then_stops_with_a_zero_twist(context, checkpoin
 
 def test_drive_refuses_to_start_its_graph_beside_a_simulator_already_on_its_domain(
         checkpoint, tmp_path):
-    with NodeProcess('fwmr_sim', 'fwmr_sim', parameters={'mode': 'lockstep'},
-                     log_dir=tmp_path / 'other') as other:
-        wait_for(lambda: 'lockstep on track' in other.output() or not other.is_running(), 60,
-                 what='the other simulator')
-        with NodeProcess('dqn_agent', 'drive', log_dir=tmp_path / 'drive',
-                         parameters={'checkpoint': str(checkpoint)}) as drive:
-            code = drive.wait(timeout=60)
-        assert other.is_running()
-    output = drive.output()
+    code, output = run_beside_a_simulator(
+        lambda: NodeProcess('dqn_agent', 'drive', log_dir=tmp_path / 'drive',
+                            parameters={'checkpoint': str(checkpoint)}), tmp_path / 'other')
     assert code == 1, output
     assert 'error: /fwmr_sim already runs on ROS_DOMAIN_ID=' in output, output
     assert 'start_graph:=false' in output

@@ -307,6 +307,23 @@ class NodeProcess(ChildProcess):
         clean_stale_shm()
 
 
+def run_beside_a_simulator(start: Callable[[], NodeProcess], log_dir: Path,
+                           timeout: float = 60.0) -> tuple:
+    """
+    Run ``start()`` to its end beside a lockstep ``fwmr_sim`` already in the test's domain.
+
+    Returns its exit code and output. The other simulator must outlive it.
+    """
+    with NodeProcess('fwmr_sim', 'fwmr_sim', parameters={'mode': 'lockstep'},
+                     log_dir=log_dir) as simulator:
+        wait_for(lambda: 'lockstep on track' in simulator.output()
+                 or not simulator.is_running(), 60, what='the other simulator')
+        with start() as process:
+            code = process.wait(timeout=timeout)
+        assert simulator.is_running(), simulator.output()
+    return code, process.output()
+
+
 def wait_for(condition: Callable[[], bool], timeout: float, period: float = 0.05,
              what: str = 'condition') -> None:
     """Poll ``condition`` until it holds; raise ``TimeoutError`` naming ``what`` otherwise."""
