@@ -23,7 +23,7 @@ dqn_agent:
     frame_stack: 1
     state_size: 84
     action_set: paper
-    reward: precision
+    reward: progress
     max_episode_steps: 1500
     lost_line_patience: 0
     random_start: true

@@ -6,31 +6,34 @@ Two presets:
 * ``paper`` reproduces the paper: Table 2 reward, plain DQN with the squared loss of its
   eq. (6), one-step targets, single frames, the three paper actions, the default track only,
   always starting at the track's start pose.
-* ``default`` is the setup measured on this task (see each field's doc): the ``precision``
-  reward (Table 2's structure without its two flaws: turns pay only toward the line, and
-  accuracy below 80 px pays), a lost line ends the episode, Double DQN, Huber loss with
-  gradient clipping, 3-step returns, random start poses, both driving directions (reversed
-  tracks and mirrored frames), several tracks, a randomized world (``domain_randomization``).
+* ``default`` is the setup measured on this task (see each field's doc): the ``progress``
+  reward (Table 2's structure without its flaws: turns pay only toward the line, accuracy
+  below 80 px pays, and it is paid per cm of progress along the track, so a step not spent
+  driving on costs), a lost line ends the episode, Double DQN, Huber loss with gradient
+  clipping, 3-step returns, random start poses, both driving directions (reversed tracks and
+  mirrored frames), several tracks, a randomized world (``domain_randomization``).
 
-Why ``precision`` is the default reward (``benchmarks/learning_benchmark.py
+Why ``progress`` is the default reward (``benchmarks/learning_benchmark.py
 --reward-alignment``): an agent maximises its reward per step, so we scored the image-moment
 baseline driving with dead bands of 0-120 px on the rectangle error, and behaviours that do
 not drive on (standing still, turning in place), one lap of each evaluation track, under each
 reward. Table 2 and ``corrected`` pay most for a 60 px dead band (RMSE 54 px; 20 px tracks at
 24 px but earns less), so they cannot lead to the 50 px target; ``precision`` and ``progress``
 pay most for 30 px (RMSE 30 px, every lap completed). ``precision`` pays 0 for turning in
-place toward the line, however long (a checkpoint parked on seed:1002 that way): a parked
-robot scores 0.000 per step, above the 120 px dead band's -0.091. Under ``progress`` it
-scores -0.250 (turning in place less), below every dead band that drives, even 120 px
-(-0.135); the four tracks, 2026-12-17. Yet trained with ``progress``, a 30-frame
-``lost_line_patience`` and ``domain_randomization`` together (2026-12-18, 2-vCPU AMD EPYC),
-the default run lapped every held-out track later (in one process at 60,000 steps; through
-the graph never in 80,000), so ``progress`` and ``lost_line_patience`` stay switches, off.
-``domain_randomization`` is on: with ``precision`` and no patience, checkpoints of three
-plain-world default runs completed 9, 10, 12 and (one earlier run) 20 of the generalization
-suite's 24 tracks, parking on the others (thin lines, zigzags), where a randomized run's
-completed 18, at the same wall time, lapping every held-out track from 50,000 steps on
-instead of 40,000 (docs/benchmarks.md).
+place toward the line, however long: a parked robot scores 0.000 per step, above the 120 px
+dead band's -0.091. Under ``progress`` it scores -0.250 (turning in place less), below every
+dead band that drives, even 120 px (-0.135); the four tracks, 2026-12-17. Trained with
+``precision`` in the randomized world, two of three seeds' ``best.pt`` turned left and right
+in turn where a sharp corner comes into view on seed:1002 and never finished that lap; with
+``progress`` all three lapped all of the report's four tracks, below VNS's RMSE on each, and
+completed as many of the generalization suite's tracks (18, 18 and 19 of 24, against 18, 19
+and 19), but lapped every held-out track first at 60,000, 80,000 and 60,000 steps instead of
+50,000, 10,000 and 40,000 (2026-12-22, docs/benchmarks.md). With a 30-frame
+``lost_line_patience`` as well it lapped them later still (2026-12-18), so the patience stays
+a switch, off. ``domain_randomization`` is on: with ``precision`` and no patience,
+checkpoints of three plain-world default runs completed 9, 10, 12 and (one earlier run) 20 of
+the suite's 24 tracks, parking on the others (thin lines, zigzags), where a randomized run's
+completed 18, at the same wall time (docs/benchmarks.md).
 
 Epsilon convention: the paper's eq. (2) takes the greedy action when ``random < eps``; we use
 the standard convention (explore with probability ``eps``), so ``epsilon_start=1`` means fully
@@ -115,11 +118,11 @@ class DqnConfig(Settings):
                                           'graph train starts', 8, 1024)
     action_set: str = setting('paper', 'Actions: paper = L0.5 F0.2 R0.5, wide adds '
                                        'forward-and-turn actions', choices=ACTION_SET_NAMES)
-    reward: str = setting('precision', 'Reward: paper = Table 2 as written, corrected = '
-                                       'turns earn +0.5 only toward the line, precision = '
-                                       'also rewards small errors below 80 px, progress = '
-                                       'precision paid per cm of ground-truth progress along '
-                                       'the track, standing or turning in place costs',
+    reward: str = setting('progress', 'Reward: paper = Table 2 as written, corrected = '
+                                      'turns earn +0.5 only toward the line, precision = '
+                                      'also rewards small errors below 80 px, progress = '
+                                      'precision paid per cm of ground-truth progress along '
+                                      'the track, standing or turning in place costs',
                           choices=REWARD_NAMES)
     max_episode_steps: int = setting(1_500, 'Steps after which an episode is truncated (not '
                                             'terminated)', 1, 10**8)

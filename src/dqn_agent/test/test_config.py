@@ -59,7 +59,7 @@ def test_presets():
     assert (paper.random_start, paper.mirror_augmentation, paper.train_tracks) == (
         False, False, ['default'])
     assert DqnConfig().domain_randomization and not paper.domain_randomization
-    assert DqnConfig().reward == 'precision' and DqnConfig().lost_line_patience == 0
+    assert DqnConfig().reward == 'progress' and DqnConfig().lost_line_patience == 0
     assert preset('default') == DqnConfig()
     assert preset('default', n_step=5).n_step == 5
     assert set(PRESETS) == {'paper', 'default'}
