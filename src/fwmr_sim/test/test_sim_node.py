@@ -329,14 +329,15 @@ def test_sigint_ends_the_simulator_while_a_track_loads(tmp_path):
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
         count = len(images)
-        deadline = time.monotonic() + 1.5
-        while time.monotonic() < deadline:
+        # Up to 5 s: on two cores shared with other test runs one frame took over 1.5 s once.
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and len(images) <= count:
             rclpy.spin_once(node, timeout_sec=0.05)
         assert len(images) > count, 'no frames while the track loads'
         interrupted = time.monotonic()
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=15)
-        # Before: the executor was inside the load and the signal waited for its ~17 s left
+        # Before: the executor was inside the load and the signal waited for its 14-17 s left
         # (a busy machine takes a few seconds to shut the node down in any case).
         assert time.monotonic() - interrupted < 10.0, output
         assert process.returncode == 0, output
