@@ -1,4 +1,6 @@
 """
+The generalization suite's tracks: redrawn exactly by their tool, and never trained on.
+
 tools/draw_suite_tracks.py redraws the committed suite tracks of src/fwmr_sim/tracks exactly.
 
 The YAML files are compared byte for byte and the PNGs pixel for pixel (their bytes depend on
@@ -11,6 +13,9 @@ import subprocess
 import sys
 
 import cv2
+from dqn_agent.config import DqnConfig
+from fwmr_sim.track_specs import resolve_track
+from line_error_monitor.suite import resolve_suite, SUITES
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,3 +40,19 @@ def test_the_tool_redraws_every_committed_suite_track_exactly(tmp_path):
     differing = [name for name in expected
                  if not _same_content(tmp_path / name, TRACKS_DIR / name)]
     assert not differing, f'differ from src/fwmr_sim/tracks: {differing}'
+
+
+def _line_signature(track) -> tuple:
+    """Length and extent to the millimetre: the same centreline either way, any name or width."""
+    extent = (*track.centreline.min(axis=0), *track.centreline.max(axis=0))
+    return tuple(round(float(value), 3) for value in (track.length, *extent))
+
+
+def test_no_suite_track_is_one_the_default_training_or_its_evaluation_drives():
+    config = DqnConfig()
+    driven = {spec.removeprefix('reversed:') for spec in config.train_tracks + config.eval_tracks}
+    suite = SUITES['generalization']
+    assert not driven & {entry.spec.removeprefix('reversed:') for entry in suite}
+    driven_lines = {_line_signature(resolve_track(spec)) for spec in driven}
+    assert not driven_lines & {_line_signature(item.track)
+                               for item in resolve_suite('generalization')}

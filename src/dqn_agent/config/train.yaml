@@ -38,6 +38,10 @@ dqn_agent:
     - reversed:seed:2
     - seed:3
     - reversed:seed:3
+    - acute:1
+    - reversed:acute:1
+    - acute:2
+    - reversed:acute:2
     robots: 1
     checkpoint_interval: 10000
     eval_interval: 10000

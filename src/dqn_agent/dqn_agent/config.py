@@ -28,7 +28,10 @@ in turn where a sharp corner comes into view on seed:1002 and never finished tha
 ``progress`` all three lapped all of the report's four tracks, below VNS's RMSE on each, and
 completed as many of the generalization suite's tracks (18, 18 and 19 of 24, against 18, 19
 and 19), but lapped every held-out track first at 60,000, 80,000 and 60,000 steps instead of
-50,000, 10,000 and 40,000 (2026-12-22, docs/benchmarks.md). With a 30-frame
+50,000, 10,000 and 40,000 (2026-12-22, docs/benchmarks.md). Four teardrop tracks
+(``acute:1``, ``acute:2``, both ways) among the training tracks brought that to 50,000, 50,000
+and 60,000 (the same seeds, suite 19, 18 and 20 of 24, all of the report's four lapped), so
+they are among the defaults, though no run laps an acute join of the suite yet. With a 30-frame
 ``lost_line_patience`` as well it lapped them later still (2026-12-18), so the patience stays
 a switch, off. ``domain_randomization`` is on: with ``precision`` and no patience,
 checkpoints of three plain-world default runs completed 9, 10, 12 and (one earlier run) 20 of
@@ -141,9 +144,11 @@ class DqnConfig(Settings):
                                               'left and right swapped (half of every batch)')
     train_tracks: list[str] = setting(
         ['default', 'reversed:default', 'seed:1', 'reversed:seed:1', 'seed:2',
-         'reversed:seed:2', 'seed:3', 'reversed:seed:3'],
+         'reversed:seed:2', 'seed:3', 'reversed:seed:3', 'acute:1', 'reversed:acute:1',
+         'acute:2', 'reversed:acute:2'],
         "Track specs trained on in turn, one per episode ('default', a built-in name, "
-        "'seed:N', a YAML path, each optionally prefixed 'reversed:')")
+        "'seed:N', 'KIND:N' of a procedural kind, a YAML path, each optionally prefixed "
+        "'reversed:')")
     robots: int = setting(1, 'Robots trained on at once, one learner and one replay memory for '
                              'all: 1 = the graph in the root namespace; N > 1 = N actor graphs '
                              'under /robot_0 .. /robot_{N-1}, each with its own tracks and seeds',

@@ -71,10 +71,12 @@ STEP_QOS = QoSProfile(depth=10)
 WARNING_THROTTLE_S = 5.0
 # How long a stop waits for the parameter services' thread to leave its wait (it wakes at once).
 PARAMETER_THREAD_JOIN_S = 2.0
-# Simulations kept for switching tracks (a PyBullet world and a floor texture, about 55 MB
-# each): the default training set of 8 track specs fits; past that the least recently used
-# one is closed, so a peer naming ever new tracks cannot grow the process without bound.
-SIMULATION_CACHE_SIZE = 8
+# Simulations kept for switching tracks (a PyBullet world and a floor texture, 35-65 MB
+# each): the default training set of 12 track specs fits, as it must, since training names
+# them in turn and a smaller LRU cache would rebuild a world (0.3-1.3 s) every episode; past
+# that the least recently used one is closed, so a peer naming ever new tracks cannot grow
+# the process without bound.
+SIMULATION_CACHE_SIZE = 12
 
 
 @dataclass(frozen=True)
