@@ -1,11 +1,20 @@
-"""Lint the package with flake8 as ament does (99 columns, single quotes)."""
+"""
+Lint the package with flake8 as ament does (99 columns, single quotes).
 
-from ament_flake8.main import main_with_errors
+flake8 lints in a pool of forked processes. Forked from this pytest process, whose earlier
+tests started Fast DDS (its threads outlive ``rclpy.shutdown``), a child can wait forever on a
+lock one of those threads held at the fork, so the lint runs in an interpreter of its own.
+"""
+
+import subprocess
+import sys
+
 import pytest
 
 
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
-    rc, errors = main_with_errors(argv=[])
-    assert rc == 0, 'Found %d code style errors / warnings:\n' % len(errors) + '\n'.join(errors)
+    result = subprocess.run([sys.executable, '-m', 'ament_flake8.main'], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, f'code style errors / warnings:\n{result.stdout}{result.stderr}'
