@@ -13,7 +13,8 @@ and the fixtures (a pytest run elsewhere in the environment is left as it is):
   the module with :func:`rclpy_per_module`);
 * :func:`clean_stale_shm` removes the Fast DDS and torch shared-memory files that a killed
   process left in ``/dev/shm`` (``fastdds shm clean``'s rule, and no process has them open);
-  each module's end runs it.
+  each module's end runs it;
+* :func:`flake8_report` lints a package as ament_flake8 does, in an interpreter of its own.
 """
 
 import fcntl
@@ -22,6 +23,7 @@ from pathlib import Path
 import random
 import re
 import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -47,6 +49,8 @@ TORCH_SHM_FILE = re.compile(r'(?P<base>torch_(?P<pid>\d+)_\d+_\d+)')
 # The lock of every domain this process has used stays held until it exits: a later test
 # module never lands in a domain where an earlier one may have left a participant behind.
 _domain_lock_fds: list = []
+# The longest a package's flake8 lint may take.
+FLAKE8_TIMEOUT_S = 300
 # Set in every process a test starts, so what a module leaves running can be found.
 OWNER_VARIABLE = 'LINE_FOLLOW_TEST_OWNER'
 LEFTOVER_GRACE_S = 5.0
@@ -390,3 +394,16 @@ class PeerGraph:
 if __name__ == '__main__':
     removed = clean_stale_shm()
     print(f'removed {len(removed)} stale Fast DDS and torch shared-memory files', file=sys.stderr)
+
+
+def flake8_report() -> tuple[int, str]:
+    """
+    Lint the working directory as ``ament_flake8`` does; return its exit code and report.
+
+    flake8 lints in a pool of forked processes. Forked from a pytest process whose earlier tests
+    started Fast DDS (its threads outlive ``rclpy.shutdown``), a child can wait forever on a lock
+    one of those threads held at the fork, so the lint runs in an interpreter of its own.
+    """
+    result = subprocess.run([sys.executable, '-m', 'ament_flake8.main'], capture_output=True,
+                            text=True, timeout=FLAKE8_TIMEOUT_S)
+    return result.returncode, result.stdout + result.stderr
