@@ -21,18 +21,31 @@ on unseen tracks); continuous ``gain`` 0.02 rad/s per px with ``slowdown_px`` 12
 22-43 px, against 51-74 px for gain 0.004 with 240 px.
 
 Lost line (``search_lost_line``, on by default): a classical search, turning in place toward the
-side where the line was last seen (the sign of the last error outside the dead band; before any
-sighting, left) until the line is back. Where a curve meets a straight at an acute angle, or a
-turn exceeds about 150 degrees, the line leaves the view on the side it turns to, so turning that
-way finds it again. Off, the robot stands still once the line is lost (the line is declared
-lost: the evaluation's or the trainer's lost patience then ends the episode).
+side the line turns to (before any sighting, left) until the line is back. That side is where
+the rectangle covering the line (the paper's setpoint, ``error_px``) last leaned by more than
+``SEARCH_SIDE_PX`` (80 px): as in the paper's Figure 6, the rectangle
+grows toward a corner before the robot gets there, whatever error the controller servoes on.
+Off, the robot stands still once the line is lost (the line is declared lost: the evaluation's
+or the trainer's lost patience then ends the episode).
+
+Why the rectangle, not the servo error: at an acute join (a curve meeting a straight at 100-155
+degrees) the new leg leaves the view at its apex about 13 cm ahead, and the line is gone for
+30-40 frames of turning. Servoing on the image moment keeps the centroid of the V the two legs
+draw near the centre, so the incoming leg is right of it and the last error outside a 10 px
+dead band said "right" for a join turning left: the search turned away from the new leg,
+found the line the robot came along and followed it backwards. The rectangle, which spans both
+legs, leans toward the new one. Measured on the generalization suite below, in process
+(``line_error_monitor.evaluation.evaluate``, one lap, 3,000 steps, 60 frames of lost patience)
+and on ten more teardrops (``acute:0`` to ``acute:4``, both ways, from the start pose, 2,500
+steps): with dead bands of 10, 20 and 40 px, an 80 px threshold lapped all 14 for each; 40 px
+lapped 14 with a 10 px dead band but only 12 with 20 px; 60 px 14 with 20 px but 10 with 40 px;
+120 px 10 with 40 px; a threshold of the dead band itself (10 px) 3 of the suite's 4.
 
 On the report's generalization suite (``report --suite generalization``, 24 unseen tracks, 60
-frames of lost patience) dead bands of 10, 20 and 40 px each lap 20 tracks, all but the four
-acute joins, at a median RMSE of 33.9, 41.0 and 54.2 px (median lap 97, 90 and 95 s). At an
-acute join the line leaves the view about 13 cm before the apex; turning in place there, the
-camera (which sees 13-48 cm ahead of the wheels) passes over the new leg while it is still too
-close to see, and first finds the line the robot came along, which it then follows backwards.
+frames of lost patience) dead bands of 10, 20 and 40 px each lap all 24 tracks, the four acute
+joins among them, at a median RMSE of 33.9, 41.0 and 53.9 px (worst 51.9, 52.5 and 62.7 px,
+median lap 84 s; 2026-12-22). With the servo error's side they lapped 20, all but the acute
+joins, at 33.9, 41.0 and 54.2 px.
 """
 
 import math
@@ -43,6 +56,8 @@ from line_follow_contract.actions import PAPER_ACTIONS
 
 LEFT, FORWARD, RIGHT = 0, 1, 2
 FEATURES = ('moment', 'rect')
+# The lean of the line's rectangle that tells the search side (measured: the module docstring).
+SEARCH_SIDE_PX = 80.0
 
 
 class VnsController:
@@ -86,18 +101,23 @@ class VnsController:
             return measurement.centroid_error_px
         return measurement.error_px
 
+    def observe_rectangle(self, rect_error_px: float) -> None:
+        """Remember the side the line turns to from its rectangle's error (NaN: lost, ignored)."""
+        if math.isfinite(rect_error_px) and abs(rect_error_px) > SEARCH_SIDE_PX:
+            self._last_side = RIGHT if rect_error_px > 0.0 else LEFT
+
     def decide_error(self, error_px: float) -> Optional[int]:
         """
         Return the discrete action (index into PAPER_ACTIONS) for an error; NaN = lost.
 
-        A lost line gives the search turn, or None (stand still) when the search is off.
+        A lost line gives the search turn toward the side :meth:`observe_rectangle` last
+        noted, or None (stand still) when the search is off.
         """
         if not math.isfinite(error_px):
             return self._last_side if self.search_lost_line else None
         if abs(error_px) <= self.dead_band_px:
             return FORWARD
-        self._last_side = RIGHT if error_px > 0.0 else LEFT
-        return self._last_side
+        return RIGHT if error_px > 0.0 else LEFT
 
     def command_error(self, error_px: float) -> Tuple[float, float]:
         """Return ``(linear_x, angular_z)`` for an error (NaN = lost)."""
@@ -110,10 +130,12 @@ class VnsController:
 
     def decide(self, measurement: LineMeasurement) -> Optional[int]:
         """Return the discrete action (index into PAPER_ACTIONS) for a measurement."""
+        self.observe_rectangle(measurement.error_px)
         return self.decide_error(self.error_of(measurement))
 
     def command(self, measurement: LineMeasurement) -> Tuple[float, float]:
         """Return ``(linear_x, angular_z)`` for a measurement."""
+        self.observe_rectangle(measurement.error_px)
         return self.command_error(self.error_of(measurement))
 
     def act(self, observation) -> Tuple[float, float]:

@@ -9,6 +9,11 @@ stamp, after a lost message) is not answered twice. With no new frame for ``stal
 seconds the node calls the simulator's reset service (never re-sends a command, which would
 double-step). On shutdown it sends a zero Twist. That lockstep behaviour is
 :class:`line_follow_contract.lockstep.LockstepController`'s.
+
+The side a lost line is searched on comes from the line's rectangle, ``/line_error``, whatever
+the feature (``VnsController.observe_rectangle``): with ``feature: moment`` the node subscribes
+it as well. A frame's two messages may arrive in either order; the side a search takes was
+noted frames before the line left the view, so that order does not change it.
 """
 
 from dataclasses import dataclass
@@ -53,8 +58,9 @@ class VnsFollowerSettings(LockstepSettings):
         _VNS.slowdown_px, 'continuous: linear_x falls linearly to 0 at this |error| (px)',
         1.0, 10_000.0)
     search_lost_line: bool = setting(
-        _VNS.search_lost_line, 'a lost line: turn in place toward the side where it was last '
-        'seen (true) or stand still (false)')
+        _VNS.search_lost_line, 'a lost line: turn in place toward the side the line turns to '
+        '(where its /line_error rectangle last leaned past 80 px) (true) '
+        'or stand still (false)')
 
 
 PARAMETERS = parameter_table(VnsFollowerSettings)
@@ -73,13 +79,22 @@ class VnsFollowerNode(LockstepController):
             slowdown_px=settings.slowdown_px, search_lost_line=settings.search_lost_line)
         self.create_subscription(PointStamped, TOPIC_OF_FEATURE[settings.feature],
                                  self.on_error, ERROR_QOS)
+        if settings.feature != 'rect':
+            self.create_subscription(PointStamped, LINE_ERROR_TOPIC, self.on_rectangle,
+                                     ERROR_QOS)
 
     def on_error(self, msg: PointStamped) -> Optional[Twist]:
         """Answer a new frame's error with one command; return it (None: already answered)."""
         line = decode_line_error(msg)
         if not self.accept_frame(line.stamp_ns):
             return None
+        if self.settings.feature == 'rect':
+            self.controller.observe_rectangle(line.error_px)
         return self.publish_command(*self.controller.command_error(line.error_px))
+
+    def on_rectangle(self, msg: PointStamped) -> None:
+        """Note the side the line turns to from its rectangle (``/line_error``)."""
+        self.controller.observe_rectangle(decode_line_error(msg).error_px)
 
     def on_reset(self) -> None:
         """Start the next episode with a fresh controller (its memory of the lost side)."""

@@ -51,12 +51,23 @@ def test_lost_line_turns_toward_where_it_was_last_seen():
     controller.decide(seen(120.0))
     assert controller.decide(LOST) == RIGHT
     assert controller.decide(seen(5.0)) == FORWARD
-    assert controller.decide(LOST) == RIGHT  # inside the dead band says nothing of the side
-    controller.decide(seen(-60.0))
+    assert controller.decide(LOST) == RIGHT  # a small error says nothing of the side
+    controller.decide(seen(-100.0))
     assert controller.decide(LOST) == LEFT
-    controller.decide(seen(60.0))
+    controller.decide(seen(100.0))
     controller.reset()
     assert controller.decide(LOST) == LEFT
+
+
+def test_the_search_side_is_where_the_rectangle_leaned_past_80_px():
+    # At an acute join the rectangle leans toward the new leg while the servo error points away.
+    controller = VnsController(dead_band_px=20.0)
+    assert controller.decide(seen(-90.0, centroid_error_px=30.0)) == RIGHT
+    assert controller.decide(LOST) == LEFT
+    controller.decide(seen(79.0, centroid_error_px=-30.0))  # a lean within 80 px says nothing
+    assert controller.decide(LOST) == LEFT
+    controller.decide(seen(81.0, centroid_error_px=0.0))
+    assert controller.decide(LOST) == RIGHT
 
 
 def test_search_off_stands_still_on_a_lost_line_and_servoes_as_before():
@@ -83,7 +94,8 @@ def test_search_turns_back_onto_a_line_that_left_the_view_in_a_sharp_turn():
 @pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
 def test_non_finite_errors_count_as_lost(bad):
     controller = VnsController()
-    controller.decide_error(70.0)
+    controller.observe_rectangle(90.0)
+    controller.observe_rectangle(bad)
     assert controller.decide_error(bad) == RIGHT
     assert controller.command_error(bad) == (0.0, -0.5)
 

@@ -79,7 +79,17 @@ def test_each_error_is_answered_with_one_paper_action(graph):
     assert twist(graph.answer(0.0, 1)) == (0.2, 0.0)
     assert twist(graph.answer(85.0, 2)) == (0.0, -0.5)
     assert twist(graph.answer(-85.0, 3)) == (0.0, 0.5)
-    assert twist(graph.answer(math.nan, 4, seen=False)) == (0.0, 0.5)  # last seen left
+    assert twist(graph.answer(math.nan, 4, seen=False)) == (0.0, 0.5)  # no lean seen: left
+
+
+def test_the_search_turns_where_the_rectangle_leaned_while_servoing_on_the_moment(graph):
+    rectangle = graph.publishers['/line_error']
+    graph.spin_until(lambda: rectangle.get_subscription_count() > 0, '/line_error subscribed')
+    # An acute join to the right: the rectangle leans right while the centroid says a little left.
+    rectangle.publish(error_message(100.0, 1))
+    graph.spin_for(0.3)
+    assert twist(graph.answer(-30.0, 1)) == (0.0, 0.5)
+    assert twist(graph.answer(math.nan, 2, seen=False)) == (0.0, -0.5)
 
 
 def test_a_republished_frame_is_not_answered_twice(graph):

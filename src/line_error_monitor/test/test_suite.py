@@ -90,17 +90,26 @@ def test_summary_ranks_laps_then_progress_then_rmse():
         summarize([])
 
 
-def test_the_acute_join_loses_the_line_and_the_vns_search_finds_it_again():
+def test_at_the_acute_join_a_vns_without_search_loses_the_line_for_good():
     from line_camera.vns import VnsController
     from line_error_monitor.evaluation import evaluate
 
     track = resolve_suite_track(SuiteTrack('shipped:acute_join')).track
-    searching = evaluate(VnsController(), track, steps=400, lost_patience=60)
     standing = evaluate(VnsController(search_lost_line=False), track, steps=400,
                         lost_patience=60)
-    # Standing still, the line stays lost at the apex: the episode ends there, lost.
     assert standing.episodes[0].ended == 'lost'
     assert standing.trace.seen[-60:] == [False] * 60
-    # Searching, the line comes back within the patience every time it leaves the view.
-    assert searching.episodes[0].ended == 'steps'
-    assert 0 < searching.summary['lost_steps'] < 400 - 60
+
+
+@pytest.mark.parametrize('spec', ['shipped:acute_join', 'reversed:shipped:acute_join'])
+def test_the_vns_search_finds_the_new_leg_of_an_acute_join_and_laps(spec):
+    from line_camera.vns import VnsController
+    from line_error_monitor.evaluation import evaluate
+
+    track = resolve_suite_track(SuiteTrack(spec)).track
+    searching = evaluate(VnsController(), track, steps=3000, lost_patience=60)
+    # The line comes back within the patience each time it leaves the view, on the new leg
+    # (not the one the robot came along, which it would follow backwards): a lap.
+    assert searching.episodes[0].ended == 'laps'
+    assert searching.episodes[0].progress_m >= track.length
+    assert searching.summary['lost_steps'] > 0

@@ -21,8 +21,9 @@ def vns_lap(spec: str, sim_config: SimConfig, seed: int = 0):
         return observation.ground_truth
 
 
-# acute:N is the lost-line case (a 135-155 deg corner): VNS does not lap it yet.
-@pytest.mark.parametrize('spec', ['zigzag:0', 'reversed:hairpin:0', 'schain:1', 'straights:0'])
+# acute:N is the lost-line case (a 135-155 deg corner): there VNS laps by its search.
+@pytest.mark.parametrize('spec', ['zigzag:0', 'reversed:hairpin:0', 'schain:1', 'straights:0',
+                                  'acute:0', 'reversed:acute:1'])
 def test_vns_laps_each_procedural_kind(spec):
     assert vns_lap(spec, SimConfig()).laps == 1
 
