@@ -23,8 +23,8 @@ on unseen tracks); continuous ``gain`` 0.02 rad/s per px with ``slowdown_px`` 12
 Lost line (``search_lost_line``, on by default): a classical search, turning in place toward the
 side the line turns to (before any sighting, left) until the line is back. That side is where
 the rectangle covering the line (the paper's setpoint, ``error_px``) last leaned by more than
-``SEARCH_SIDE_PX`` (80 px): as in the paper's Figure 6, the rectangle
-grows toward a corner before the robot gets there, whatever error the controller servoes on.
+``SEARCH_SIDE_PX`` (80 px), whatever error the controller servoes on: as in the paper's Figure
+6, the rectangle grows toward a corner before the robot gets there.
 Off, the robot stands still once the line is lost (the line is declared lost: the evaluation's
 or the trainer's lost patience then ends the episode).
 
@@ -34,12 +34,12 @@ degrees) the new leg leaves the view at its apex about 13 cm ahead, and the line
 draw near the centre, so the incoming leg is right of it and the last error outside a 10 px
 dead band said "right" for a join turning left: the search turned away from the new leg,
 found the line the robot came along and followed it backwards. The rectangle, which spans both
-legs, leans toward the new one. Measured on the generalization suite below, in process
-(``line_error_monitor.evaluation.evaluate``, one lap, 3,000 steps, 60 frames of lost patience)
-and on ten more teardrops (``acute:0`` to ``acute:4``, both ways, from the start pose, 2,500
-steps): with dead bands of 10, 20 and 40 px, an 80 px threshold lapped all 14 for each; 40 px
-lapped 14 with a 10 px dead band but only 12 with 20 px; 60 px 14 with 20 px but 10 with 40 px;
-120 px 10 with 40 px; a threshold of the dead band itself (10 px) 3 of the suite's 4.
+legs, leans toward the new one. How far it must lean, measured on ten teardrops (``acute:0`` to
+``acute:4``, both ways, from the start pose, 2,500 steps): 80 px lapped all ten with dead bands
+of 10, 20 and 40 px; 40 px ten with 10 px but 8 with 20 px; 60 px ten with 20 px but 6 with
+40 px; 120 px 6 with 40 px. On the suite's four acute joins (in process,
+``line_error_monitor.evaluation.evaluate``, one lap, 3,000 steps, 60 frames of lost patience)
+80 px laps all four with each dead band, and a threshold of the dead band itself (10 px) three.
 
 On the report's generalization suite (``report --suite generalization``, 24 unseen tracks, 60
 frames of lost patience) dead bands of 10, 20 and 40 px each lap all 24 tracks, the four acute
