@@ -5,8 +5,8 @@ Every ``eval_interval`` steps the training session writes a snapshot of the acti
 (a checkpoint) and a child process drives its greedy policy one lap from the start pose of
 each ``eval_tracks`` track, in one process without ROS (``line_error_monitor.evaluation``
 over ``line_error_monitor.task.LineFollowingTask``, the in-process twin of the graph), while
-training goes on. The child runs at a lower priority (``EVAL_NICENESS``) so that it takes the
-CPU time the graph leaves. The session polls it between episodes; one evaluation runs at a time.
+training goes on. The child takes only the CPU time the graph leaves (``lower_priority``). The
+session polls it between episodes; one evaluation runs at a time.
 
 An evaluation ranks by laps first (held-out tracks lapped), then by the RMSE of the line
 error over those tracks: ``EvaluationRound.score``. The default tracks are procedural seeds
@@ -24,6 +24,7 @@ import sys
 
 EVAL_CSV_COLUMNS = ('evaluation', 'total_steps', 'wall_time_s', 'track', 'laps', 'progress_m',
                     'steps', 'ended', 'rmse_px', 'within_100px_share', 'cross_track_rmse_m')
+# Where SCHED_IDLE is not offered (not Linux, or refused).
 EVAL_NICENESS = 10
 
 
@@ -97,6 +98,25 @@ def evaluate_checkpoint(checkpoint: str | os.PathLike, tracks: list[str],
                                      float(summary['within_100px_share']),
                                      float(summary['cross_track_rmse_m'])))
     return outcomes
+
+
+def lower_priority() -> str:
+    """
+    Let this process run only on CPU time nothing else wants; return how.
+
+    SCHED_IDLE where Linux offers it, else ``nice`` by EVAL_NICENESS. A niced child still
+    gets its share of the CPU the lockstep graph's processes wait for: with two robots on 2
+    vCPUs, the graph trained at 71 steps/s beside niced evaluations, 86.5 beside SCHED_IDLE
+    ones and 96 with none (docs/benchmarks.md, 2026-12-22).
+    """
+    if hasattr(os, 'SCHED_IDLE'):
+        try:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+            return 'SCHED_IDLE'
+        except OSError:
+            pass
+    os.nice(EVAL_NICENESS)
+    return f'nice {EVAL_NICENESS}'
 
 
 class HeldOutEvaluator:
@@ -173,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     checkpoint, result, max_steps, *tracks = sys.argv[1:] if argv is None else argv
     import torch
 
-    os.nice(EVAL_NICENESS)
+    lower_priority()
     torch.set_num_threads(1)
     outcomes = evaluate_checkpoint(checkpoint, tracks, int(max_steps))
     temporary = Path(f'{result}.tmp')

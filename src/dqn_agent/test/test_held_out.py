@@ -2,7 +2,9 @@
 
 import csv
 import math
+import os
 from pathlib import Path
+import subprocess
 import sys
 
 from dqn_agent.checkpoint import load_checkpoint
@@ -181,3 +183,14 @@ def test_without_evaluations_best_pt_is_the_best_average_reward(tmp_path):
     assert math.isfinite(best['session']['best_average'])
     assert best['session']['best_average'] >= session.average_reward
     assert not (tmp_path / 'run' / EVAL_CSV).exists()
+
+
+@pytest.mark.skipif(not hasattr(os, 'SCHED_IDLE'), reason='SCHED_IDLE is Linux only')
+def test_the_evaluation_child_runs_only_on_cpu_time_nothing_else_wants():
+    # In a process of its own: SCHED_IDLE cannot be undone without privileges.
+    probe = ('import os; from dqn_agent.held_out import lower_priority; '
+             'print(lower_priority(), os.sched_getscheduler(0) == os.SCHED_IDLE)')
+    result = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
+                            timeout=120, check=True)
+    assert result.stdout.split() == ['SCHED_IDLE', 'True']
+    assert os.sched_getscheduler(0) != os.SCHED_IDLE
