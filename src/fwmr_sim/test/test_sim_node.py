@@ -306,9 +306,9 @@ def test_simulation_cache_is_bounded(monkeypatch):
 
 def test_sigint_ends_the_simulator_while_a_track_loads(tmp_path):
     save_track_yaml(builtin_track('oval'), tmp_path / 'oval.yaml', resolution=0.01)
-    # The node's main with a load that keeps the CPU 20 s: Ctrl-C must not wait for it.
+    # The node's main with a load that keeps the CPU 30 s: Ctrl-C must not wait for it.
     code = ('import sys\nfrom fwmr_sim import sim_node\nimport test_sim_node\n'
-            'sim_node.resolve_track = test_sim_node.slow_resolve_track(20.0)\n'
+            'sim_node.resolve_track = test_sim_node.slow_resolve_track(30.0)\n'
             'sys.exit(sim_node.main())\n')
     process = subprocess.Popen(
         [sys.executable, '-c', code], cwd=tmp_path, stdout=subprocess.PIPE,
@@ -329,15 +329,17 @@ def test_sigint_ends_the_simulator_while_a_track_loads(tmp_path):
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
         count = len(images)
-        # Up to 5 s: on two cores shared with other test runs one frame took over 1.5 s once.
-        deadline = time.monotonic() + 5.0
+        # Up to 10 s: on two cores shared with another package's tests (colcon runs two at
+        # once) and the load, no frame came for 5 s once. The load still has 19 s or more
+        # left at the Ctrl-C, more than the 10 s the shutdown may take.
+        deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline and len(images) <= count:
             rclpy.spin_once(node, timeout_sec=0.05)
         assert len(images) > count, 'no frames while the track loads'
         interrupted = time.monotonic()
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=15)
-        # Before: the executor was inside the load and the signal waited for its 14-17 s left
+        # Before: the executor was inside the load and the signal waited for the rest of it
         # (a busy machine takes a few seconds to shut the node down in any case).
         assert time.monotonic() - interrupted < 10.0, output
         assert process.returncode == 0, output
