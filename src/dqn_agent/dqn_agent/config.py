@@ -84,10 +84,10 @@ class DqnConfig(Settings):
 
     seed: int = setting(0, 'Seed of network init, exploration, replay sampling and episode '
                            'plans: same seed and settings give the same run', 0, 2**31 - 1)
-    total_steps: int = setting(80_000, 'Environment steps to train for (measured: every '
-                                       'held-out track lapped, as close to the line as VNS, '
-                                       'from 40-45k steps on in 3 of 3 seeds; twice that)',
-                               1, 10**9)
+    total_steps: int = setting(80_000, 'Environment steps to train for (measured with these '
+                                       'defaults and one robot: every held-out track first '
+                                       'lapped at 40-60k steps, in 5 runs of 3 seeds; 80k '
+                                       'leaves a margin)', 1, 10**9)
     gamma: float = setting(0.99, 'Discount factor of future rewards', 0.0, 1.0)
     learning_rate: float = setting(1e-4, 'Adam learning rate', 1e-7, 1.0)
     adam_eps: float = setting(1.5e-4, 'Adam epsilon (the Rainbow / Dopamine value for DQN on '
