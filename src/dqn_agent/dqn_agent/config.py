@@ -86,7 +86,7 @@ class DqnConfig(Settings):
                            'plans: same seed and settings give the same run', 0, 2**31 - 1)
     total_steps: int = setting(80_000, 'Environment steps to train for (measured with these '
                                        'defaults and one robot: every held-out track first '
-                                       'lapped at 40-60k steps, in 6 runs of 3 seeds; 80k '
+                                       'lapped at 40-60k steps, in 8 runs of 5 seeds; 80k '
                                        'leaves a margin)', 1, 10**9)
     gamma: float = setting(0.99, 'Discount factor of future rewards', 0.0, 1.0)
     learning_rate: float = setting(1e-4, 'Adam learning rate', 1e-7, 1.0)
