@@ -77,6 +77,23 @@ def test_trains_a_few_hundred_steps_through_dds(tmp_path):
     assert 'checkpoint saved' in output
 
 
+def test_the_joins_preset_trains_through_dds_on_moments_with_marks_and_join_starts(tmp_path):
+    run_dir = tmp_path / 'run'
+    # Half the episodes demonstrated, every start before the join: each part is exercised.
+    with start_train(run_dir, 300, '--preset', 'joins', train_tracks=['acute:1'],
+                     join_start_share=1.0, demonstration_share=0.5, eval_interval=0,
+                     lost_line_patience=10) as train:
+        code = train.wait(timeout=240)
+    output = train.output()
+    assert code == 0, output
+    checkpoint = load_checkpoint(run_dir / 'last.pt')
+    assert checkpoint['agent']['steps'] == 300
+    assert checkpoint['config']['state_marks'] and checkpoint['config']['reward_error'] == 'moment'
+    assert GreedyPolicy.from_checkpoint(run_dir / 'last.pt').needs_measurement
+    simulator_log = (run_dir / 'logs' / 'fwmr_sim.log').read_text()
+    assert simulator_log.count("on 'acute:1' at the join pose") >= len(episode_rows(run_dir))
+
+
 @pytest.mark.parametrize('victim', ['fwmr_sim', 'line_camera', 'monitor'])
 def test_killed_child_ends_the_run_with_a_checkpoint_and_resume_continues(tmp_path, victim):
     run_dir = tmp_path / 'run'

@@ -26,6 +26,14 @@ dqn_agent:
     reward: progress
     max_episode_steps: 1500
     lost_line_patience: 0
+    off_line_reward: -2.0
+    reward_error: rectangle
+    turn_reversal_cost: 0.0
+    off_line_shaping: 0.0
+    state_marks: false
+    demonstration_share: 0.0
+    demonstration_steps: 0
+    join_start_share: 0.0
     random_start: true
     domain_randomization: true
     mirror_augmentation: true

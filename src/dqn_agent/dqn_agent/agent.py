@@ -190,6 +190,13 @@ class DqnAgent:
             self._last_action[stream] = action
         return actions
 
+    def follow(self, stream: int, action: int) -> int:
+        """Take ``action``, chosen by another controller (a demonstration), as the robot's."""
+        if not 0 <= action < self.n_actions:
+            raise ValueError(f'action {action} is not one of the {self.n_actions} actions')
+        self._last_action[stream] = int(action)
+        return int(action)
+
     def abandon_episode(self, stream: int = 0) -> None:
         """End the robot's episode without a last transition (e.g. the simulator stalled)."""
         with self._replay_lock:

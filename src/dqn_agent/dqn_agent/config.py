@@ -1,7 +1,7 @@
 """
 Every DQN hyperparameter in one typed dataclass, mapped 1:1 onto ROS parameters.
 
-Two presets:
+Three presets:
 
 * ``paper`` reproduces the paper: Table 2 reward, plain DQN with the squared loss of its
   eq. (6), one-step targets, single frames, the three paper actions, the default track only,
@@ -12,6 +12,12 @@ Two presets:
   driving on costs), a lost line ends the episode, Double DQN, Huber loss with gradient
   clipping, 3-step returns, random start poses, both driving directions (reversed tracks and
   mirrored frames), several tracks, a randomized world (``domain_randomization``).
+* ``joins`` is the default plus the setting that first lapped all of the generalization
+  suite's acute joins, in one run of several (docs/benchmarks.md, 2026-12-24): state marks,
+  a 60-frame ``lost_line_patience`` at -0.25 a frame, the reward on the image moment, a
+  reversal cost, ground-truth shaping while the line is out of view, VNS demonstrating a
+  quarter of the episodes of the first 40,000 steps and half of the starts on tracks with a
+  join just before it. Not the default: other seeds do not lap every join yet.
 
 Why ``progress`` is the default reward (``benchmarks/learning_benchmark.py
 --reward-alignment``): an agent maximises its reward per step, so we scored the image-moment
@@ -55,6 +61,7 @@ from line_camera.perception import PerceptionConfig, STATE_SIZE
 from line_follow_contract.settings import ParameterError, setting, Settings
 
 from .numerics import ALL_NAMES
+from .reward import REWARD_ERRORS
 
 # The DQN side's name for a refused setting; every DqnConfig error is one.
 ConfigError = ParameterError
@@ -134,6 +141,38 @@ class DqnConfig(Settings):
                                       "the reward's -2, so the policy can learn to find "
                                       'the line again (0 = the paper: terminate at once)',
                                       0, 10**6)
+    off_line_reward: float = setting(-2.0, 'Reward of each frame off the line while '
+                                           'lost_line_patience lasts (the frame that ends the '
+                                           'episode costs -2 whatever this is; -2 = the '
+                                           "reward's own)", -100.0, 0.0)
+    reward_error: str = setting('rectangle', 'Error the reward scores while the line is in '
+                                             "view: rectangle = the paper's /line_error, moment "
+                                             "= the image moment's, which does not jump when a "
+                                             'second leg of a join comes into view',
+                                choices=REWARD_ERRORS)
+    turn_reversal_cost: float = setting(0.0, 'Cost of a turn that reverses the turn before it '
+                                             '(0 = none)', 0.0, 100.0)
+    off_line_shaping: float = setting(0.0, 'Weight k of the potential-based shaping k '
+                                           '(|x_prev| - gamma |x|) on the ground-truth '
+                                           'cross-track distance x (m), paid on steps that '
+                                           'start or end off the line (0 = none)',
+                                      0.0, 10_000.0)
+    state_marks: bool = setting(False, 'Draw black 6x6 marks into the state image: the '
+                                       'previous action (top row: left, centre or right) and, '
+                                       'while the line is out of view, the side it was last '
+                                       'seen on; the checkpoint keeps the setting, so drive '
+                                       'and the report draw them too')
+    demonstration_share: float = setting(0.0, 'Share of the episodes that the VNS baseline '
+                                              '(10 px dead band, searching toward the side '
+                                              'the line was last seen on) drives, at '
+                                              'epsilon_end exploration; their transitions '
+                                              'go to the replay memory like any other', 0.0,
+                                         1.0)
+    demonstration_steps: int = setting(0, 'Steps during which demonstration episodes start '
+                                          '(0 = the whole run)', 0, 10**9)
+    join_start_share: float = setting(0.0, 'Share of the episodes on tracks with a join (a '
+                                           'turn of more than 120 degrees within 20 cm) that '
+                                           'start 0.3-1.2 m before it, on the line', 0.0, 1.0)
     random_start: bool = setting(True, 'Start each episode at a seeded random pose on the line '
                                        'instead of the track start')
     domain_randomization: bool = setting(
@@ -197,6 +236,9 @@ class DqnConfig(Settings):
 
     def check(self) -> None:
         """Refuse empty track lists: no track to train on, none to evaluate on."""
+        if self.demonstration_share and self.action_set != 'paper':
+            raise ConfigError('demonstration_share needs action_set paper: the demonstrator '
+                              '(VNS) drives with the paper actions')
         if not self.train_tracks or not all(self.train_tracks):
             raise ConfigError('train_tracks needs at least one non-empty track spec')
         if self.eval_interval and (not self.eval_tracks or not all(self.eval_tracks)):
@@ -219,6 +261,19 @@ PRESETS: dict[str, dict[str, Any]] = {
         'domain_randomization': False,
         'mirror_augmentation': False,
         'train_tracks': ['default'],
+    },
+    # The setting of the first DQN to lap all 24 tracks of the generalization suite, acute
+    # joins included (one seed of several; docs/benchmarks.md, 2026-12-24).
+    'joins': {
+        'lost_line_patience': 60,
+        'off_line_reward': -0.25,
+        'reward_error': 'moment',
+        'turn_reversal_cost': 1.0,
+        'off_line_shaping': 50.0,
+        'state_marks': True,
+        'demonstration_share': 0.25,
+        'demonstration_steps': 40_000,
+        'join_start_share': 0.5,
     },
 }
 

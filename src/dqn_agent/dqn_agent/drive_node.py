@@ -3,7 +3,9 @@
 
 Subscribes the DQN state ``/line_camera/state`` (mono8, the checkpoint network's input size,
 which the started line_camera is given as ``state_size``) and answers every new frame
-stamp exactly once with a Twist, which is what the simulator's lockstep mode needs. A frame
+stamp exactly once with a Twist, which is what the simulator's lockstep mode needs. A
+checkpoint trained with ``state_marks`` needs each frame's ``/line_error`` as well (the side
+a lost line was last seen on): the node then pairs the two by stamp and answers the pair. A frame
 whose stamp goes back in time, or comes after a gap, starts a new episode (the frame stack is
 refilled). With no new frame for ``stall_timeout`` s it calls the simulator's reset service,
 and on stop it sends a zero Twist (:class:`line_follow_contract.lockstep.LockstepController`).
@@ -24,6 +26,8 @@ import sys
 import tempfile
 import time
 
+from geometry_msgs.msg import PointStamped
+from line_camera.measurement_codec import measurement_from_msgs
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
 from line_follow_contract.launcher import ChildSpec, describe_exit
 from line_follow_contract.lockstep import LockstepController, LockstepSettings
@@ -40,6 +44,8 @@ from .policy import GreedyPolicy
 from .supervisor import GraphSupervisor, nodes_already_running
 
 NODE_NAME = 'dqn_drive'
+# Frames of different stamps kept while their other half is on its way (state marks).
+MAX_PENDING_FRAMES = 8
 
 
 @dataclass(frozen=True)
@@ -89,8 +95,12 @@ class DqnDriveNode(LockstepController):
                                    f'{self.policy.network.numerics.name}; state '
                                    f'{self.policy.network.size} px)')
         self._episode_gap_ns = int(settings.episode_gap_s * 1e9)
+        # Frames waiting for their other half (state marks): stamp -> [state, measurement].
+        self._pending: dict[int, list] = {}
         self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
+        if self.policy is not None and self.policy.needs_measurement:
+            self.create_subscription(PointStamped, 'line_error', self._on_line_error, 10)
         self.supervisor: GraphSupervisor | None = None
         self.child_failure = ''
         if settings.start_graph and self.policy is not None:
@@ -131,8 +141,7 @@ class DqnDriveNode(LockstepController):
         if self.policy is None:
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        last = self.last_stamp_ns
-        if not self.accept_frame(stamp_ns):
+        if stamp_ns == self.last_stamp_ns:
             return
         try:
             state = state_to_ndarray(msg, self.policy.network.size)
@@ -140,9 +149,35 @@ class DqnDriveNode(LockstepController):
             self.get_logger().warning(f'skipping a bad state image: {error}',
                                       throttle_duration_sec=5.0)
             return
+        if self.policy.needs_measurement:
+            self._pair(stamp_ns, 0, state)
+        else:
+            self._drive(stamp_ns, state, None)
+
+    def _on_line_error(self, msg: PointStamped) -> None:
+        self._pair(stamp_to_ns(msg.header.stamp), 1, measurement_from_msgs(msg))
+
+    def _pair(self, stamp_ns: int, part: int, value) -> None:
+        """Keep one half of a frame; drive once both halves of a stamp are in."""
+        if stamp_ns == self.last_stamp_ns:
+            return
+        halves = self._pending.setdefault(stamp_ns, [None, None])
+        halves[part] = value
+        if any(half is None for half in halves):
+            while len(self._pending) > MAX_PENDING_FRAMES:
+                del self._pending[min(self._pending)]
+            return
+        for older in [key for key in self._pending if key <= stamp_ns]:
+            del self._pending[older]
+        self._drive(stamp_ns, *halves)
+
+    def _drive(self, stamp_ns: int, state, measurement) -> None:
+        last = self.last_stamp_ns
+        if not self.accept_frame(stamp_ns):
+            return
         if last is None or stamp_ns < last or stamp_ns - last > self._episode_gap_ns:
             self.policy.reset()
-        self.publish_command(*self.policy.command(state))
+        self.publish_command(*self.policy.command(state, measurement))
 
     def stop(self) -> None:
         """Send a zero Twist so the robot does not keep the last command; stop the children."""

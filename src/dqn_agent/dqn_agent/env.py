@@ -18,6 +18,7 @@ import numpy as np
 from .config import DqnConfig
 from .replay import FrameStack
 from .reward import EpisodeRules
+from .state_marks import StateMarks
 
 
 class LineFollowingEnv(gymnasium.Env):
@@ -32,7 +33,8 @@ class LineFollowingEnv(gymnasium.Env):
     is seen: no NaN, so infos compare equal), ``progress_m``, ``laps``, ``cross_track_m`` and,
     at an episode's end, ``reason``. ``reset(seed=...)``
     follows the Gymnasium contract (same seed, same start pose); starts are random along the
-    track when ``config.random_start``.
+    track when ``config.random_start``. With ``config.state_marks`` the frames carry the
+    marks of ``dqn_agent.state_marks``, as in training.
     """
 
     metadata = {'render_modes': ['rgb_array'], 'render_fps': 10}
@@ -46,8 +48,9 @@ class LineFollowingEnv(gymnasium.Env):
                              f'{self.metadata["render_modes"]}')
         self.render_mode = render_mode
         self.actions = tuple(action_set(self.config.action_set))
-        self.rules = EpisodeRules(self.config.reward, self.actions,
-                                  self.config.max_episode_steps, self.config.lost_line_patience)
+        self.rules = EpisodeRules.from_config(self.config, self.actions)
+        self.marks = (StateMarks(self.actions, self.config.state_size)
+                      if self.config.state_marks else None)
         self.task = LineFollowingTask(resolve_track(track) if isinstance(track, str) else track,
                                       sim_config, self.config.perception(perception_config))
         self.observation_space = spaces.Box(
@@ -64,8 +67,11 @@ class LineFollowingEnv(gymnasium.Env):
         task_seed = int(self.np_random.integers(2**31 - 1))
         self._last = self.task.reset(seed=task_seed, random_start=self.config.random_start)
         self._episode_steps = 0
-        self.rules.start_episode(self._last.ground_truth.progress_m)
-        return self._frames.reset(self._last.state), self._info()
+        truth = self._last.ground_truth
+        self.rules.start_episode(truth.progress_m, truth.cross_track_m)
+        if self.marks is not None:
+            self.marks.reset()
+        return self._frames.reset(self._state(None)), self._info()
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Drive one control period with ``actions[action]``; return the Gymnasium 5-tuple."""
@@ -75,14 +81,22 @@ class LineFollowingEnv(gymnasium.Env):
         self._last = self.task.step(chosen.linear_x, chosen.angular_z)
         self._episode_steps += 1
         measurement = self._last.measurement
+        truth = self._last.ground_truth
         outcome = self.rules.judge(int(action), float(measurement.error_px),
                                    bool(measurement.seen), self._episode_steps,
-                                   self._last.ground_truth.progress_m)
+                                   truth.progress_m, float(measurement.centroid_error_px),
+                                   truth.cross_track_m)
         info = self._info()
         if outcome.terminated or outcome.truncated:
             info['reason'] = outcome.reason
-        return (self._frames.push(self._last.state), float(outcome.reward), outcome.terminated,
-                outcome.truncated, info)
+        return (self._frames.push(self._state(int(action))), float(outcome.reward),
+                outcome.terminated, outcome.truncated, info)
+
+    def _state(self, previous_action: int | None) -> np.ndarray:
+        """Return the last frame's state, with the config's state marks."""
+        if self.marks is None:
+            return self._last.state
+        return self.marks.mark(self._last.state, self._last.measurement, previous_action)
 
     def _info(self) -> dict[str, Any]:
         truth, measurement = self._last.ground_truth, self._last.measurement

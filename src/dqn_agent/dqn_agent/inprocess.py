@@ -89,8 +89,9 @@ def train_in_process(config: DqnConfig, run_dir: str | Path, resume: bool = Fals
             if plan.track not in tasks:
                 tasks[plan.track] = LineFollowingTask(resolve_track(plan.track), sim_config,
                                                       session.config.perception())
-            observation = tasks[plan.track].reset(seed=plan.seed,
-                                                  random_start=plan.random_start)
+            observation = tasks[plan.track].reset(
+                seed=plan.seed, random_start=plan.reset_pose != 'start',
+                before_join=plan.join_start)
             while True:
                 decision = session.on_frame(observation.state, observation.measurement,
                                             observation.ground_truth)

@@ -61,6 +61,8 @@ FORWARD_STEP_M = FORWARD_SPEED * 0.1
 # 82% of its steps, badly); a 90-degree turn in place (31 steps) then costs about 8, as much as
 # four frames off the line.
 IDLE_COST = 0.25
+# Which error the reward scores while the line is in view (EpisodeRules' reward_error).
+REWARD_ERRORS = ('rectangle', 'moment')
 
 # (previous action, signed error px, line seen, ground-truth progress of the step in m or NaN)
 RewardFunction = Callable[[Action, float, bool, float], float]
@@ -181,40 +183,95 @@ class EpisodeRules:
     Reward and episode end of the line-following task, shared by every trainer.
 
     ``judge`` scores the previous action on the current error and the step's ground-truth
-    progress. Off the line (lost, or |error| > 220 px) every frame costs the reward's
-    off-line value (-2); the episode terminates once the robot has been off the line for more
-    than ``lost_line_patience`` frames in a row (0: at the first such frame, the paper's rule),
-    so a policy can learn to find the line again. Termination takes precedence over
-    truncation (``max_episode_steps`` reached). Call ``start_episode`` at every reset.
+    progress. Off the line (lost, or |error| > 220 px) every frame costs ``off_line_reward``
+    (the reward's -2 by default); the episode terminates once the robot has been off the line
+    for more than ``lost_line_patience`` frames in a row (0: at the first such frame, the
+    paper's rule), so a policy can learn to find the line again. The frame that ends the
+    episode always costs -2. Termination takes precedence over truncation
+    (``max_episode_steps`` reached). Call ``start_episode`` at every reset.
+
+    Three terms help a policy through acute joins, where the line leaves the view (each off at
+    its default):
+
+    * ``reward_error='moment'``: the reward scores the image moment's error instead of the
+      rectangle's while the line is in view (whether the robot is off the line is still the
+      rectangle's call). The rectangle's error jumps by 100 px when a second leg enters the
+      view; the moment moves smoothly, so driving into the join stops looking like a mistake.
+    * ``turn_reversal_cost``: subtracted from a turn that reverses the turn before it, so
+      dithering left-right in front of a join costs.
+    * ``off_line_shaping``: potential-based shaping on the training-time ground truth,
+      ``k * (|x_prev| - gamma * |x|)`` with ``x`` the cross-track distance in m, paid on the
+      steps that start or end off the line only. Potential-based, it leaves the optimal
+      policy unchanged (Ng et al., 1999) while telling a search which way the line is.
     """
 
     def __init__(self, reward: str, actions: Sequence[Action], max_episode_steps: int,
-                 lost_line_patience: int = 0) -> None:
+                 lost_line_patience: int = 0, *, off_line_reward: float = TERMINAL_REWARD,
+                 reward_error: str = 'rectangle', turn_reversal_cost: float = 0.0,
+                 off_line_shaping: float = 0.0, gamma: float = 0.99) -> None:
+        if reward_error not in REWARD_ERRORS:
+            raise ValueError(f'unknown reward_error {reward_error!r}; choose one of '
+                             f'{", ".join(REWARD_ERRORS)}')
         self.reward = reward_fn(reward)
         self.actions = tuple(actions)
         self.max_episode_steps = max_episode_steps
         self.lost_line_patience = lost_line_patience
+        self.off_line_reward = off_line_reward
+        self.reward_error = reward_error
+        self.turn_reversal_cost = turn_reversal_cost
+        self.off_line_shaping = off_line_shaping
+        self.gamma = gamma
         self._off_line = 0
         self._progress_m = math.nan
+        self._cross_track_m = math.nan
+        self._previous_action: int | None = None
 
-    def start_episode(self, progress_m: float | None = None) -> None:
-        """Begin an episode at ground-truth progress ``progress_m`` (None: not known)."""
+    @classmethod
+    def from_config(cls, config, actions: Sequence[Action]) -> 'EpisodeRules':
+        """Return the rules a ``DqnConfig`` (or anything with its field names) asks for."""
+        return cls(config.reward, actions, config.max_episode_steps, config.lost_line_patience,
+                   off_line_reward=config.off_line_reward, reward_error=config.reward_error,
+                   turn_reversal_cost=config.turn_reversal_cost,
+                   off_line_shaping=config.off_line_shaping, gamma=config.gamma)
+
+    def start_episode(self, progress_m: float | None = None,
+                      cross_track_m: float | None = None) -> None:
+        """Begin an episode at ground-truth progress and cross-track distance (None: unknown)."""
         self._off_line = 0
-        self._progress_m = math.nan if progress_m is None else float(progress_m)
+        self._progress_m = _known(progress_m)
+        self._cross_track_m = _known(cross_track_m)
+        self._previous_action = None
 
     def judge(self, action_index: int, error_px: float, seen: bool, episode_steps: int,
-              progress_m: float | None = None) -> StepOutcome:
+              progress_m: float | None = None, moment_error_px: float = math.nan,
+              cross_track_m: float | None = None) -> StepOutcome:
         """Score ``actions[action_index]`` given the error it led to, at step ``episode_steps``."""
-        progress = math.nan if progress_m is None else float(progress_m)
+        progress = _known(progress_m)
         # NaN when either end is unknown: the reward then falls back on the command.
         advance_m, self._progress_m = progress - self._progress_m, progress
-        reward = self.reward(self.actions[action_index], error_px, seen, advance_m)
-        if not episode_terminated(error_px, seen):
-            self._off_line = 0
-        else:
-            self._off_line += 1
-            if self._off_line > self.lost_line_patience:
-                return StepOutcome(reward, True, False, self._off_line_reason(error_px, seen))
+        action = self.actions[action_index]
+        off_line = episode_terminated(error_px, seen)
+        scored_error = error_px
+        if self.reward_error == 'moment' and not off_line and math.isfinite(moment_error_px):
+            scored_error = moment_error_px
+        reward = self.reward(action, scored_error, seen, advance_m)
+        was_off_line = self._off_line > 0
+        self._off_line = self._off_line + 1 if off_line else 0
+        ends = self._off_line > self.lost_line_patience
+        if off_line and not ends:
+            reward = self.off_line_reward
+        previous = self._previous_action
+        self._previous_action = action_index
+        if previous is not None and action.angular_z * self.actions[previous].angular_z < 0.0:
+            reward -= self.turn_reversal_cost
+        previous_cross_track, self._cross_track_m = self._cross_track_m, _known(cross_track_m)
+        if self.off_line_shaping and (off_line or was_off_line):
+            # Unknown ground truth at either end (NaN) pays nothing.
+            shaping = abs(previous_cross_track) - self.gamma * abs(self._cross_track_m)
+            if math.isfinite(shaping):
+                reward += self.off_line_shaping * shaping
+        if ends:
+            return StepOutcome(reward, True, False, self._off_line_reason(error_px, seen))
         if episode_steps >= self.max_episode_steps:
             return StepOutcome(reward, False, True, f'{self.max_episode_steps} steps reached')
         return StepOutcome(reward, False, False, '')
@@ -223,3 +280,8 @@ class EpisodeRules:
         lost = not seen or not math.isfinite(error_px)
         reason = 'line lost' if lost else f'|error| {abs(error_px):.0f} px > 220 px'
         return reason + (f' for {self._off_line} steps' if self.lost_line_patience else '')
+
+
+def _known(value: float | None) -> float:
+    """Return ``value`` as a float, NaN for None (a ground-truth value that did not arrive)."""
+    return math.nan if value is None else float(value)

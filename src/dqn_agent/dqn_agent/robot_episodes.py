@@ -1,19 +1,21 @@
 """
 Per-robot episode state of a ``TrainingSession``: frames in, running totals, reset seeds.
 
-Each robot of a run has its own ``EpisodeRules``, running ``Episode``, last action and
-episode count; ``episode_seed`` gives robot r's k-th reset seed (robot 0's are those of a
-one-robot run).
+Each robot of a run has its own ``EpisodeRules``, state marks, running ``Episode``, last
+action, demonstrator and episode count; ``episode_seed`` gives robot r's k-th reset seed and
+``episode_draws`` the generator of its plan (robot 0's are those of a one-robot run).
 """
 
 from dataclasses import dataclass
 import math
 from typing import Any
 
+from line_camera.vns import VnsController
 import numpy as np
 
 from .config import DqnConfig
 from .reward import EpisodeRules
+from .state_marks import StateMarks
 
 
 @dataclass
@@ -25,6 +27,7 @@ class Episode:
     forward_actions: int = 0
     progress_m: float = math.nan
     laps: float = math.nan
+    demonstrated: bool = False
 
 
 @dataclass(frozen=True)
@@ -39,12 +42,21 @@ class RobotFrame:
 
 @dataclass
 class RobotState:
-    """What the session keeps per robot: its rules, running episode, last action, plans."""
+    """
+    What the session keeps per robot: its rules, running episode, last action, plans.
+
+    ``marks`` draws the state marks (None: ``state_marks`` off); ``demonstrator`` is the VNS
+    controller driving the running episode and ``demonstration_draws`` its exploration
+    generator, both None in an episode the network drives.
+    """
 
     rules: EpisodeRules
+    marks: StateMarks | None = None
     episode: Episode | None = None
     last_action: int = -1
     episodes: int = 0
+    demonstrator: VnsController | None = None
+    demonstration_draws: np.random.Generator | None = None
 
 
 def episode_seed(config: DqnConfig, episode: int, robot: int = 0) -> int:
@@ -52,6 +64,16 @@ def episode_seed(config: DqnConfig, episode: int, robot: int = 0) -> int:
     entropy = [config.seed, 3, episode] + ([robot] if robot else [])
     # 31 bits: the simulator takes seeds as non-negative int32 ROS parameters.
     return int(np.random.SeedSequence(entropy).generate_state(1)[0] >> 1)
+
+
+def episode_draws(config: DqnConfig, episode: int, robot: int = 0) -> np.random.Generator:
+    """
+    Return the generator of a robot's ``episode`` plan: where it starts, who drives it.
+
+    A fixed function of the run seed and the episode, as ``episode_seed``, so a resumed run
+    and the graph make the same plans as an uninterrupted in-process run.
+    """
+    return np.random.default_rng([config.seed, 5, episode] + ([robot] if robot else []))
 
 
 def note_ground_truth(episode: Episode, ground_truth: Any | None) -> None:

@@ -2,13 +2,15 @@
 The logs of a training run: ``episodes.csv``, ``eval.csv`` and TensorBoard scalars.
 
 ``episodes.csv`` columns: ``episode`` (0-based), ``robot`` (which robot drove it, 0 with
-one), ``total_steps`` (after the episode), ``n_step`` (the episode's length in steps: the
-paper's "n_step", not the n of n-step returns), ``reward`` (sum), ``average_reward`` (mean
-of the last 100 episodes' reward, the paper's Figure 9), ``forward_share`` (share of actions
-that drive forward), ``progress_m`` and ``laps`` (ground truth at the episode's end, nan
-without ground truth), ``terminated``, ``truncated`` (both 0 for an episode cut off by the
-caller), ``epsilon``, ``loss`` (last update) and ``wall_time_s`` (training time so far,
-carried over on resume). Values are written as every CSV of the workspace writes them
+one), ``demonstrated`` (1: the VNS demonstrator drove it, ``demonstration_share``; such
+episodes stay out of the policy's health), ``total_steps`` (after the episode), ``n_step``
+(the episode's length in steps: the paper's "n_step", not the n of n-step returns),
+``reward`` (sum), ``average_reward`` (mean of the last 100 episodes' reward, the paper's
+Figure 9), ``forward_share`` (share of actions that drive forward), ``progress_m`` and
+``laps`` (ground truth at the episode's end, nan without ground truth), ``terminated``,
+``truncated`` (both 0 for an episode cut off by the caller), ``epsilon``, ``loss`` (last
+update) and ``wall_time_s`` (training time so far, carried over on resume). Values are
+written as every CSV of the workspace writes them
 (``line_follow_contract.csv_cells``).
 
 A resumed run keeps the rows of the episodes and evaluations its checkpoint counts and drops
@@ -25,7 +27,8 @@ from line_follow_contract.csv_cells import csv_cell
 
 from .held_out import EVAL_CSV_COLUMNS, EvaluationRound
 
-CSV_COLUMNS = ('episode', 'robot', 'total_steps', 'n_step', 'reward', 'average_reward',
+CSV_COLUMNS = ('episode', 'robot', 'demonstrated', 'total_steps', 'n_step', 'reward',
+               'average_reward',
                'forward_share', 'progress_m', 'laps', 'terminated', 'truncated', 'epsilon',
                'loss', 'wall_time_s')
 EPISODES_CSV = 'episodes.csv'

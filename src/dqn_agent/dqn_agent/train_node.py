@@ -1,12 +1,14 @@
 """
 The ``dqn_agent`` node of ``ros2 run dqn_agent train``: online DQN training through the graph.
 
-Every frame's DQN state and line error come in over DDS and are paired by stamp; each pair is
-one step of the TrainingSession, whose decision goes out on ``/cmd_vel`` and steps the
-simulator one control period. Episodes begin by setting the simulator's track, seed and start
-pose and calling its reset service; a stall cuts the episode off and begins the next
-(:class:`line_follow_contract.lockstep.LockstepController`). The command line around the node
-(children, run directory, signals, checkpoints on the way out) is ``dqn_agent.train_cli``.
+Every frame's DQN state and line error come in over DDS and are paired by stamp (with the
+image moment's error too where the config uses it: ``reward_error: moment`` or
+demonstrations, whose VNS servoes on it); each pair is one step of the TrainingSession, whose
+decision goes out on ``/cmd_vel`` and steps the simulator one control period. Episodes begin
+by setting the simulator's track, seed and start pose and calling its reset service; a stall
+cuts the episode off and begins the next (:class:`line_follow_contract.lockstep.
+LockstepController`). The command line around the node (children, run directory, signals,
+checkpoints on the way out) is ``dqn_agent.train_cli``.
 
 With several robots there is one node per robot, in the robot's namespace, all members of one
 ``dqn_agent.fleet.Fleet``: a node pairs its robot's frames and hands them to the fleet, which
@@ -15,15 +17,13 @@ times in a row leaves the fleet, and rejoins it with its next frame.
 """
 
 from dataclasses import dataclass
-import math
 from typing import Optional
 
 from geometry_msgs.msg import PointStamped
-from line_camera.perception import LineMeasurement
+from line_camera.measurement_codec import measurement_from_msgs
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
 from line_follow_contract.lockstep import LockstepController, LockstepSettings
-from line_follow_contract.message_codecs import (decode_line_error, decode_track_error,
-                                                 stamp_to_ns)
+from line_follow_contract.message_codecs import decode_track_error, stamp_to_ns
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import ThrottledErrorLog
 from line_follow_contract.settings import parameter_table, setting
@@ -67,21 +67,15 @@ STALLS_TO_LEAVE = 3
 
 
 class _Frame:
-    """The halves of one camera frame: DQN state and line error, plus ground truth."""
+    """The parts of one camera frame: DQN state, line and moment errors, ground truth."""
 
-    __slots__ = ('state', 'measurement', 'ground_truth')
+    __slots__ = ('state', 'line_error', 'moment_error', 'ground_truth')
 
     def __init__(self):
         self.state = None
-        self.measurement = None
+        self.line_error = None
+        self.moment_error = None
         self.ground_truth = None
-
-
-def measurement_from_msg(msg: PointStamped) -> LineMeasurement:
-    """Turn a ``/line_error`` message back into a LineMeasurement (what the session reads)."""
-    line = decode_line_error(msg)
-    return LineMeasurement(seen=line.seen, error_px=line.error_px, setpoint_x=line.position_px,
-                           feedback_x=math.nan, rect=None)
 
 
 class DqnTrainNode(LockstepController):
@@ -104,6 +98,11 @@ class DqnTrainNode(LockstepController):
         self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
         self.create_subscription(PointStamped, 'line_error', self._on_error, 10)
+        self._needs_moment = (self.config.reward_error == 'moment'
+                              or self.config.demonstration_share > 0.0)
+        if self._needs_moment:
+            self.create_subscription(PointStamped, 'line_camera/moment_error', self._on_moment,
+                                     10)
         self.create_subscription(PointStamped, 'ground_truth/track_error',
                                  self._on_ground_truth, 10)
         self._sim_parameters = self.create_client(
@@ -150,11 +149,17 @@ class DqnTrainNode(LockstepController):
             self.begin_episode()
 
     def _on_error(self, msg: PointStamped) -> None:
+        self._keep_error(msg, 'line_error')
+
+    def _on_moment(self, msg: PointStamped) -> None:
+        self._keep_error(msg, 'moment_error')
+
+    def _keep_error(self, msg: PointStamped, part: str) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
         frame = self._frame(stamp_ns)
         if frame is None:
             return
-        frame.measurement = measurement_from_msg(msg)
+        setattr(frame, part, msg)
         self._maybe_decide(stamp_ns, frame)
 
     def _on_ground_truth(self, msg: PointStamped) -> None:
@@ -164,7 +169,8 @@ class DqnTrainNode(LockstepController):
             frame.ground_truth = truth
 
     def _maybe_decide(self, stamp_ns: int, frame: _Frame) -> None:
-        if frame.state is None or frame.measurement is None:
+        if frame.state is None or frame.line_error is None or (
+                self._needs_moment and frame.moment_error is None):
             return
         for older in [key for key in self._frames if key <= stamp_ns]:
             del self._frames[older]
@@ -176,7 +182,8 @@ class DqnTrainNode(LockstepController):
             self._current_track = None  # a restarted simulator has its own
             self.fleet.rejoin(self)  # this frame only says it is back: a reset follows
             return
-        self.fleet.offer(self, frame.state, frame.measurement, frame.ground_truth)
+        measurement = measurement_from_msgs(frame.line_error, frame.moment_error)
+        self.fleet.offer(self, frame.state, measurement, frame.ground_truth)
 
     # --- episodes -----------------------------------------------------------------------
     @property
@@ -191,7 +198,7 @@ class DqnTrainNode(LockstepController):
         self.in_flight = False
         plan = self.session.next_episode(self.robot)
         parameters = [Parameter('seed', value=plan.seed),
-                      Parameter('reset_pose', value='random' if plan.random_start else 'start')]
+                      Parameter('reset_pose', value=plan.reset_pose)]
         if plan.track != self._current_track:
             parameters.append(Parameter('track', value=plan.track))
             self._current_track = plan.track

@@ -30,6 +30,7 @@ from pathlib import Path
 import time
 from typing import Any, Callable
 
+from line_camera.vns import VnsController
 from line_follow_contract.actions import Action, action_set
 import numpy as np
 
@@ -40,9 +41,11 @@ from .held_out import EvaluationRound
 from .held_out_rounds import HeldOutRounds
 from .policy_health import Health, HEALTH_WINDOW, judge_health
 from .reward import EpisodeRules
-from .robot_episodes import Episode, episode_seed, note_ground_truth, RobotFrame, RobotState
+from .robot_episodes import (Episode, episode_draws, episode_seed, note_ground_truth,
+                             RobotFrame, RobotState)
 from .run_dir import BEST_CHECKPOINT, LAST_CHECKPOINT, open_run_dir
 from .run_log import RunLog
+from .state_marks import StateMarks
 
 AVERAGE_WINDOW = 100
 # How this run's networks compute and the timings that chose it (dqn_agent.calibration).
@@ -52,6 +55,8 @@ RESUME_OVERRIDABLE = ('total_steps', 'checkpoint_interval', 'save_replay', 'torc
                       'learner', 'numerics', 'eval_interval', 'eval_tracks', 'eval_max_steps',
                       'device')
 EVAL_DIR = 'eval'
+# The demonstrator's dead band: VNS's lowest-RMSE one on the generalization suite (vns.py).
+DEMONSTRATION_DEAD_BAND_PX = 10.0
 # At the end of a run, how long ``finish_evaluation`` waits for the one still running.
 FINAL_EVALUATION_TIMEOUT_S = 600.0
 
@@ -69,12 +74,27 @@ class Decision:
 
 @dataclass(frozen=True)
 class EpisodePlan:
-    """How to reset for the next episode: which track spec, seed and start pose."""
+    """
+    How to reset for the next episode: which track spec, seed and start pose, and who drives.
+
+    ``join_start``: start before the track's join (``FwmrSimulation.reset(before_join=...)``;
+    a random start on a track without one);
+    ``demonstrated``: the VNS baseline drives the episode (``demonstration_share``).
+    """
 
     episode: int
     track: str
     seed: int
     random_start: bool
+    join_start: bool = False
+    demonstrated: bool = False
+
+    @property
+    def reset_pose(self) -> str:
+        """Return the simulator node's ``reset_pose`` for this plan."""
+        if self.join_start:
+            return 'join'
+        return 'random' if self.random_start else 'start'
 
 
 @dataclass(frozen=True)
@@ -107,9 +127,9 @@ class TrainingSession:
         self.config = config
         self.run_dir = open_run_dir(run_dir, resume)
         self.actions: tuple[Action, ...] = tuple(action_set(config.action_set))
-        self._robots = [RobotState(EpisodeRules(config.reward, self.actions,
-                                                config.max_episode_steps,
-                                                config.lost_line_patience))
+        self._robots = [RobotState(EpisodeRules.from_config(config, self.actions),
+                                   StateMarks(self.actions, config.state_size)
+                                   if config.state_marks else None)
                         for _ in range(config.robots)]
         self._clock = clock
         self.agent = DqnAgent(config, len(self.actions),
@@ -162,11 +182,21 @@ class TrainingSession:
 
     def next_episode(self, robot: int = 0) -> EpisodePlan:
         """Return how to reset the robot's next episode (tracks in turn, seeded starts)."""
-        tracks = self.config.train_tracks
-        own = self._robots[robot].episodes
+        config = self.config
+        tracks = config.train_tracks
+        state = self._robots[robot]
+        own = state.episodes
+        draws = episode_draws(config, own, robot)
+        join_start = bool(draws.random() < config.join_start_share)
+        demonstrated = bool(draws.random() < config.demonstration_share) and (
+            not config.demonstration_steps or self.steps < config.demonstration_steps)
+        # The plan of the episode about to start: its frames are judged by it.
+        state.demonstrator = VnsController(DEMONSTRATION_DEAD_BAND_PX) if demonstrated else None
+        state.demonstration_draws = draws if demonstrated else None
         return EpisodePlan(episode=self.episodes, track=tracks[(robot + own) % len(tracks)],
-                           seed=episode_seed(self.config, own, robot),
-                           random_start=self.config.random_start)
+                           seed=episode_seed(config, own, robot),
+                           random_start=config.random_start, join_start=join_start,
+                           demonstrated=demonstrated)
 
     def on_frame(self, state: np.ndarray, measurement: Any,
                  ground_truth: Any | None = None, robot: int = 0) -> Decision:
@@ -174,9 +204,10 @@ class TrainingSession:
         Take the next frame and return what to do.
 
         ``state`` is the uint8 DQN input (``config.state_shape``), ``measurement`` a
-        LineMeasurement (``seen``, ``error_px``), ``ground_truth`` a GroundTruth
-        (``progress_m``, ``laps``) or None. The first frame after a reset begins an episode; a
-        decision with ``episode_over`` asks the caller to reset.
+        LineMeasurement (``seen``, ``error_px``, ``centroid_error_px``: NaN where unknown),
+        ``ground_truth`` a GroundTruth (``progress_m``, ``laps``, ``cross_track_m``) or None.
+        The first frame after a reset begins an episode; a decision with ``episode_over`` asks
+        the caller to reset.
         """
         return self.on_frames([RobotFrame(robot, state, measurement, ground_truth)])[0]
 
@@ -198,10 +229,16 @@ class TrainingSession:
                 acting.append((index, stack))
             else:
                 ended.append((index, outcome))
-        actions = self.agent.choose([frames[index].robot for index, _ in acting],
-                                    [stack for _, stack in acting]) if acting else []
-        for (index, _), action in zip(acting, actions):
-            decisions[index] = self._command(self._robots[frames[index].robot], action)
+        network_acting = [(index, stack) for index, stack in acting
+                          if self._robots[frames[index].robot].demonstrator is None]
+        actions = dict(zip([index for index, _ in network_acting], self.agent.choose(
+            [frames[index].robot for index, _ in network_acting],
+            [stack for _, stack in network_acting]) if network_acting else []))
+        for index, _ in acting:
+            frame = frames[index]
+            if index not in actions:
+                actions[index] = self.agent.follow(frame.robot, self._demonstrate(frame))
+            decisions[index] = self._command(self._robots[frame.robot], actions[index])
         self._checkpoint_and_evaluate()
         for index, outcome in ended:
             self._finish_episode(frames[index].robot, outcome.terminated, outcome.truncated)
@@ -212,21 +249,38 @@ class TrainingSession:
         """Judge a robot's frame and store its transition; return the outcome and its stack."""
         ground_truth = frame.ground_truth
         progress_m = None if ground_truth is None else ground_truth.progress_m
+        cross_track_m = None if ground_truth is None else ground_truth.cross_track_m
         stream, robot = frame.robot, self._robots[frame.robot]
-        if robot.episode is None:
-            robot.episode = Episode()
+        measurement = frame.measurement
+        starting = robot.episode is None
+        state = frame.state
+        if robot.marks is not None:
+            if starting:
+                robot.marks.reset()
+            state = robot.marks.mark(state, measurement, None if starting else robot.last_action)
+        if starting:
+            robot.episode = Episode(demonstrated=robot.demonstrator is not None)
             note_ground_truth(robot.episode, ground_truth)
-            robot.rules.start_episode(progress_m)
-            return None, self.agent.observe(frame.state, stream=stream)
+            robot.rules.start_episode(progress_m, cross_track_m)
+            return None, self.agent.observe(state, stream=stream)
         episode = robot.episode
         episode.steps += 1
         episode.forward_actions += self.actions[robot.last_action].linear_x > 0.0
-        outcome = robot.rules.judge(robot.last_action, float(frame.measurement.error_px),
-                                    bool(frame.measurement.seen), episode.steps, progress_m)
+        outcome = robot.rules.judge(robot.last_action, float(measurement.error_px),
+                                    bool(measurement.seen), episode.steps, progress_m,
+                                    float(measurement.centroid_error_px), cross_track_m)
         episode.reward += outcome.reward
         note_ground_truth(episode, ground_truth)
         return outcome, self.agent.observe(
-            frame.state, (outcome.reward, outcome.terminated, outcome.truncated), stream)
+            state, (outcome.reward, outcome.terminated, outcome.truncated), stream)
+
+    def _demonstrate(self, frame: RobotFrame) -> int:
+        """Return the demonstrator's action for a robot's frame, at epsilon_end exploration."""
+        robot = self._robots[frame.robot]
+        action = robot.demonstrator.decide(frame.measurement)
+        if robot.demonstration_draws.random() < self.config.epsilon_end:
+            action = int(robot.demonstration_draws.integers(len(self.actions)))
+        return action
 
     def _checkpoint_and_evaluate(self) -> None:
         """Save and start a held-out evaluation when their intervals have passed."""
@@ -258,10 +312,12 @@ class TrainingSession:
         robot.episodes += 1
         self._rewards.append(episode.reward)
         forward_share = episode.forward_actions / max(episode.steps, 1)
-        self._recent.append((forward_share, episode.progress_m, episode.laps))
+        if not episode.demonstrated:  # the health is the network's
+            self._recent.append((forward_share, episode.progress_m, episode.laps))
         stats = self.agent.stats
         row = {
-            'episode': self.episodes, 'robot': index, 'total_steps': self.steps,
+            'episode': self.episodes, 'robot': index,
+            'demonstrated': int(episode.demonstrated), 'total_steps': self.steps,
             'n_step': episode.steps,
             'reward': episode.reward, 'average_reward': self.average_reward,
             'forward_share': forward_share, 'progress_m': episode.progress_m,

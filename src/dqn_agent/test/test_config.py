@@ -62,7 +62,17 @@ def test_presets():
     assert DqnConfig().reward == 'progress' and DqnConfig().lost_line_patience == 0
     assert preset('default') == DqnConfig()
     assert preset('default', n_step=5).n_step == 5
-    assert set(PRESETS) == {'paper', 'default'}
+    assert set(PRESETS) == {'paper', 'default', 'joins'}
+    joins = preset('joins')
+    assert (joins.state_marks, joins.reward_error, joins.lost_line_patience) == (
+        True, 'moment', 60)
+    assert (joins.demonstration_share, joins.join_start_share) == (0.25, 0.5)
+    # everything the preset does not name is the default's
+    named = set(PRESETS['joins'])
+    assert {name: value for name, value in joins.values().items() if name not in named} == {
+        name: value for name, value in DqnConfig().values().items() if name not in named}
+    with pytest.raises(ConfigError, match='demonstration_share needs action_set paper'):
+        preset('joins', action_set='wide')
     with pytest.raises(ConfigError, match='unknown preset'):
         preset('best')
 

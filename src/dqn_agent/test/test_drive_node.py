@@ -1,17 +1,20 @@
 """The drive node: parameters match drive.yaml, one greedy Twist per frame, clean errors."""
 
+import math
 from pathlib import Path
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 from builtin_interfaces.msg import Time
 from dqn_agent.config import DqnConfig
 from dqn_agent.drive_node import DqnDriveNode, NODE_NAME, PARAMETERS
 from dqn_agent.policy import GreedyPolicy
 from dqn_agent.training import TrainingSession
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PointStamped, Twist
 from line_follow_contract.image_conversion import ndarray_to_image
+from line_follow_contract.message_codecs import encode_line_error
 from line_follow_contract.settings import load_parameter_file, parameter_defaults
 from line_follow_contract.testing import NodeProcess, run_beside_a_simulator
 import numpy as np
@@ -56,16 +59,23 @@ def state_message(values: np.ndarray, seconds: int) -> Image:
     return ndarray_to_image(values, 'mono8', Header(stamp=Time(sec=seconds), frame_id='camera'))
 
 
-def test_answers_each_frame_once_with_the_greedy_command(context, checkpoint):
+def drive_with_helper(context, checkpoint: Path, helper_name: str, **parameters):
+    """Return a drive node (no graph of its own), a helper node, their executor, the Twists."""
     node = DqnDriveNode(context=context, parameter_overrides=[
-        rclpy.parameter.Parameter('checkpoint', value=str(checkpoint)),
-        rclpy.parameter.Parameter('start_graph', value=False)])
-    helper = rclpy.create_node('drive_test_helper', context=context)
+        rclpy.parameter.Parameter(name, value=value) for name, value in
+        {'checkpoint': str(checkpoint), 'start_graph': False, **parameters}.items()])
+    helper = rclpy.create_node(helper_name, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     executor.add_node(helper)
     commands = []
     helper.create_subscription(Twist, '/cmd_vel', commands.append, 10)
+    return node, helper, executor, commands
+
+
+def test_answers_each_frame_once_with_the_greedy_command(context, checkpoint):
+    node, helper, executor, commands = drive_with_helper(context, checkpoint,
+                                                         'drive_test_helper')
     publisher = helper.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
     reference = GreedyPolicy.from_checkpoint(checkpoint)
     rng = np.random.default_rng(0)
@@ -94,15 +104,9 @@ def test_answers_each_frame_once_with_the_greedy_command(context, checkpoint):
 
 
 def test_a_stall_resets_the_simulator_once_and_the_next_frame_is_answered(context, checkpoint):
-    node = DqnDriveNode(context=context, parameter_overrides=[
-        rclpy.parameter.Parameter('checkpoint', value=str(checkpoint)),
-        rclpy.parameter.Parameter('start_graph', value=False),
-        rclpy.parameter.Parameter('stall_timeout', value=1.0)])
-    helper = rclpy.create_node('drive_stall_helper', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    executor.add_node(helper)
-    commands, resets = [], []
+    node, helper, executor, commands = drive_with_helper(context, checkpoint,
+                                                         'drive_stall_helper', stall_timeout=1.0)
+    resets = []
 
     def reset(request, response):
         resets.append(time.monotonic())
@@ -110,7 +114,6 @@ def test_a_stall_resets_the_simulator_once_and_the_next_frame_is_answered(contex
         return response
 
     helper.create_service(Trigger, '/fwmr_sim/reset', reset)
-    helper.create_subscription(Twist, '/cmd_vel', commands.append, 10)
     publisher = helper.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
     frame = np.full((84, 84), 200, dtype=np.uint8)
     try:
@@ -127,6 +130,46 @@ def test_a_stall_resets_the_simulator_once_and_the_next_frame_is_answered(contex
         assert len(resets) == 1 and len(commands) == 1  # a stall never re-sends a command
         publisher.publish(state_message(frame, 1))  # the reset forgot the last stamp
         wait_until(executor, lambda: len(commands) == 2)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        helper.destroy_node()
+
+
+def test_a_policy_with_state_marks_answers_each_state_and_line_error_pair_once(
+        context, tmp_path):
+    session = TrainingSession(DqnConfig(replay_capacity=1_000, learner='sync', state_marks=True),
+                              tmp_path / 'run', tensorboard=False)
+    marked_checkpoint = session.save()
+    session.close()
+    node, helper, executor, commands = drive_with_helper(context, marked_checkpoint,
+                                                         'drive_marks_helper')
+    states = helper.create_publisher(Image, '/line_camera/state', qos_profile_sensor_data)
+    errors = helper.create_publisher(PointStamped, '/line_error', 10)
+    reference = GreedyPolicy.from_checkpoint(marked_checkpoint)
+    rng = np.random.default_rng(1)
+    # (the line's error in px, NaN: lost; whether the state comes before the error)
+    frames = [(-150.0, True), (math.nan, False), (math.nan, True), (20.0, False)]
+    try:
+        wait_until(executor, lambda: states.get_subscription_count() > 0
+                   and errors.get_subscription_count() > 0
+                   and helper.count_publishers('/cmd_vel') > 0)
+        expected = []
+        for second, (error, state_first) in enumerate(frames, start=1):
+            frame = rng.integers(100, 256, (84, 84), dtype=np.uint8)
+            seen = math.isfinite(error)
+            expected.append(reference.command(frame, SimpleNamespace(seen=seen, error_px=error)))
+            header = Header(stamp=Time(sec=second), frame_id='camera')
+            messages = [(states, state_message(frame, second)),
+                        (errors, encode_line_error(header, error, 240.0 + error, seen))]
+            first, last = messages if state_first else messages[::-1]
+            first[0].publish(first[1])
+            spin_for(executor, 0.2)
+            assert len(commands) == second - 1  # one half alone is not answered
+            last[0].publish(last[1])
+            wait_until(executor, lambda: len(commands) >= second)
+        spin_for(executor, 0.3)
+        assert [(twist.linear.x, twist.angular.z) for twist in commands] == expected
     finally:
         executor.shutdown()
         node.destroy_node()

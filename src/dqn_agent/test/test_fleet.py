@@ -8,7 +8,7 @@ from dqn_agent.training import TrainingSession
 import numpy as np
 import pytest
 
-SEEN = SimpleNamespace(seen=True, error_px=0.0)
+SEEN = SimpleNamespace(seen=True, error_px=0.0, centroid_error_px=0.0)
 
 
 class Robot:

@@ -6,8 +6,9 @@ from types import SimpleNamespace
 from dqn_agent.checkpoint import CheckpointError
 from dqn_agent.config import DqnConfig
 from dqn_agent.policy import DqnController, GreedyPolicy, make_controller
+from dqn_agent.state_marks import StateMarks
 from dqn_agent.training import TrainingSession
-from line_follow_contract.actions import WIDE_ACTIONS
+from line_follow_contract.actions import PAPER_ACTIONS, WIDE_ACTIONS
 import numpy as np
 import pytest
 import torch
@@ -68,3 +69,32 @@ def test_factory_needs_a_usable_checkpoint(tmp_path):
         make_controller()
     with pytest.raises(CheckpointError, match='does not exist'):
         make_controller(checkpoint=str(tmp_path / 'missing.pt'))
+
+
+def test_a_policy_trained_with_state_marks_marks_every_frame_as_training_did(tmp_path):
+    paths = {}
+    for marks in (True, False):
+        config = DqnConfig(replay_capacity=1_000, learner='sync', state_marks=marks)
+        session = TrainingSession(config, tmp_path / str(marks), tensorboard=False)
+        paths[marks] = session.save()
+        session.close()
+    assert not GreedyPolicy.from_checkpoint(paths[False]).needs_measurement
+    controller = make_controller(checkpoint=str(paths[True]))
+    policy = controller.policy
+    assert policy.needs_measurement
+    with pytest.raises(ValueError, match='state_marks'):
+        policy.decide(np.zeros((84, 84), np.uint8))
+    reference = StateMarks(PAPER_ACTIONS, 84)
+    rng = np.random.default_rng(5)
+    measurements = [SimpleNamespace(seen=True, error_px=-120.0),
+                    SimpleNamespace(seen=False, error_px=float('nan')),
+                    SimpleNamespace(seen=True, error_px=10.0)]
+    controller.reset()
+    previous = None
+    for measurement in measurements:
+        frame = rng.integers(100, 256, (84, 84), dtype=np.uint8)
+        command = controller.act(SimpleNamespace(state=frame, measurement=measurement))
+        marked = reference.mark(frame, measurement, previous)
+        with torch.no_grad():
+            previous = int(policy.network(torch.from_numpy(marked)[None, None])[0].argmax())
+        assert command == (PAPER_ACTIONS[previous].linear_x, PAPER_ACTIONS[previous].angular_z)

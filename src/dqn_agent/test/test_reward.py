@@ -10,6 +10,7 @@ from line_follow_contract.actions import Action, PAPER_ACTIONS
 import pytest
 
 LEFT, FORWARD, RIGHT = PAPER_ACTIONS
+LEFT_INDEX, RIGHT_INDEX = 0, 2
 
 # (previous action, signed error px, expected reward): Table 2 row by row, both signs,
 # both edges of each band.
@@ -210,3 +211,76 @@ def test_the_paper_preset_keeps_the_paper_rules_and_a_patience_is_resumed_as_sav
     saved = {name: value for name, value in searching.values().items()
              if name != 'lost_line_patience'}
     assert saved_config(saved).lost_line_patience == 0
+
+
+def joins_rules(**overrides) -> EpisodeRules:
+    """Return the rules of the ``joins`` preset, with ``overrides``."""
+    return EpisodeRules.from_config(preset('joins', **overrides), PAPER_ACTIONS)
+
+
+def test_off_line_frames_cost_the_off_line_reward_and_the_ending_frame_the_terminal_one():
+    rules = joins_rules(lost_line_patience=2, turn_reversal_cost=0.0, off_line_shaping=0.0)
+    rules.start_episode(0.0)
+    searching = [rules.judge(0, math.nan, False, step, 0.0) for step in (1, 2)]
+    assert [(outcome.reward, outcome.terminated) for outcome in searching] == [(-0.25, False)] * 2
+    ended = rules.judge(0, math.nan, False, 3, 0.0)
+    assert (ended.reward, ended.terminated) == (-2.0, True)
+
+
+def test_the_moment_error_is_scored_while_the_line_is_in_view_and_the_rectangle_decides_off():
+    rectangle = joins_rules(reward_error='rectangle', turn_reversal_cost=0.0)
+    moment = joins_rules(turn_reversal_cost=0.0)
+    for rules in (rectangle, moment):
+        rules.start_episode(0.0)
+    # the rectangle jumped to 108 px (a second leg in view); the moment says 10 px
+    assert rectangle.judge(1, 108.0, True, 1, STEP_M, 10.0).reward == pytest.approx(
+        1.0 * (1 - 108 / 80))
+    assert moment.judge(1, 108.0, True, 1, STEP_M, 10.0).reward == pytest.approx(1 - 10 / 80)
+    # beyond 220 px the robot is off the line whatever the moment says
+    off = moment.judge(1, 230.0, True, 2, 2 * STEP_M, 5.0)
+    assert off.reward == -0.25
+    # an unknown moment (NaN: not received) falls back on the rectangle
+    assert moment.judge(1, 40.0, True, 3, 3 * STEP_M).reward == pytest.approx(0.5)
+
+
+def test_a_turn_that_reverses_the_last_one_costs_and_an_episode_starts_without_one():
+    rules = joins_rules(off_line_shaping=0.0)
+    rules.start_episode(0.0)
+    toward_left = rules.judge(LEFT_INDEX, -50.0, True, 1, 0.0, -50.0).reward
+    rules.start_episode(0.0)
+    rules.judge(RIGHT_INDEX, 50.0, True, 1, 0.0, 50.0)
+    reversed_turn = rules.judge(LEFT_INDEX, -50.0, True, 2, 0.0, -50.0).reward
+    assert reversed_turn == pytest.approx(toward_left - 1.0)
+    # forward between two turns is no reversal, nor is the same turn again
+    rules.judge(1, -50.0, True, 3, 0.0, -50.0)
+    assert rules.judge(RIGHT_INDEX, 50.0, True, 4, 0.0, 50.0).reward == pytest.approx(
+        toward_left)
+    assert rules.judge(RIGHT_INDEX, 50.0, True, 5, 0.0, 50.0).reward == pytest.approx(
+        toward_left)
+
+
+def test_off_line_shaping_pays_for_coming_back_toward_the_line_only_off_the_line():
+    rules = joins_rules(turn_reversal_cost=0.0)
+    plain = joins_rules(turn_reversal_cost=0.0, off_line_shaping=0.0)
+    for each in (rules, plain):
+        each.start_episode(0.0, 0.01)
+    on_line = [each.judge(1, 10.0, True, 1, STEP_M, 10.0, 0.02).reward for each in (rules, plain)]
+    assert on_line[0] == on_line[1]
+    # the line is lost: the cross-track distance grows, then shrinks
+    away = [each.judge(0, math.nan, False, 2, STEP_M, math.nan, 0.05).reward
+            for each in (rules, plain)]
+    assert away[0] == pytest.approx(away[1] + 50.0 * (0.02 - 0.99 * 0.05))
+    back = [each.judge(0, math.nan, False, 3, STEP_M, math.nan, 0.03).reward
+            for each in (rules, plain)]
+    assert back[0] == pytest.approx(back[1] + 50.0 * (0.05 - 0.99 * 0.03)) and back[0] > back[1]
+    # the step that finds the line again still pays; unknown ground truth pays nothing
+    found = [each.judge(1, 20.0, True, 4, STEP_M, 20.0, 0.01).reward for each in (rules, plain)]
+    assert found[0] == pytest.approx(found[1] + 50.0 * (0.03 - 0.99 * 0.01))
+    lost = [each.judge(0, math.nan, False, 5, STEP_M, math.nan, None).reward
+            for each in (rules, plain)]
+    assert lost[0] == lost[1]
+
+
+def test_the_rules_refuse_an_unknown_reward_error():
+    with pytest.raises(ValueError, match='reward_error'):
+        EpisodeRules('progress', PAPER_ACTIONS, 10, reward_error='centroid')

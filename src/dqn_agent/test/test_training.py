@@ -12,6 +12,7 @@ from dqn_agent.reward import EpisodeRules
 from dqn_agent.run_dir import TrainingError
 from dqn_agent.run_log import CSV_COLUMNS
 from dqn_agent.training import episode_seed, TrainingSession
+from line_camera.vns import VnsController
 from line_follow_contract.actions import PAPER_ACTIONS
 import numpy as np
 import pytest
@@ -37,8 +38,10 @@ class ToyLine:
         state = np.full((84, 84), 200, dtype=np.uint8)
         column = int(np.clip(42 + self.error * 84 / 480, 0, 83))
         state[:, max(column - 2, 0):column + 2] = 20
-        measurement = SimpleNamespace(seen=abs(self.error) < 240, error_px=self.error)
-        truth = SimpleNamespace(progress_m=self.progress, laps=self.progress / 10.0)
+        measurement = SimpleNamespace(seen=abs(self.error) < 240, error_px=self.error,
+                                      centroid_error_px=self.error * 0.5)
+        truth = SimpleNamespace(progress_m=self.progress, laps=self.progress / 10.0,
+                                cross_track_m=self.error * 5e-4)
         return state, measurement, truth
 
     def step(self, linear_x: float, angular_z: float) -> None:
@@ -132,17 +135,23 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path, rew
     assert list((tmp_path / 'run' / 'tensorboard').glob('events.out.tfevents.*'))
 
 
-def test_episode_plans_take_tracks_in_turn_with_seeded_starts(tmp_path):
-    config = small_config(seed=3, train_tracks=['a', 'b', 'c'])
-    session = TrainingSession(config, tmp_path / 'run', tensorboard=False)
+def spun_plans(config: DqnConfig, run_dir: Path, count: int) -> list:
+    """Return the plans of ``count`` episodes, each spun until the line leaves the view."""
+    session = TrainingSession(config, run_dir, tensorboard=False)
     toy = ToyLine(1)
     plans = []
-    while len(plans) < 5:
+    while len(plans) < count:
         plans.append(session.next_episode())
         toy.reset()
         while not session.on_frame(*toy.observe()).episode_over:
-            toy.step(0.0, 0.5)  # spin until the line leaves the view
+            toy.step(0.0, 0.5)
     session.close()
+    return plans
+
+
+def test_episode_plans_take_tracks_in_turn_with_seeded_starts(tmp_path):
+    config = small_config(seed=3, train_tracks=['a', 'b', 'c'])
+    plans = spun_plans(config, tmp_path / 'run', 5)
     assert [plan.track for plan in plans] == ['a', 'b', 'c', 'a', 'b']
     assert [plan.episode for plan in plans] == [0, 1, 2, 3, 4]
     assert [plan.seed for plan in plans] == [episode_seed(config, n) for n in range(5)]
@@ -212,11 +221,11 @@ def test_progress_and_health_expose_a_parked_policy(tmp_path):
         session.next_episode()
         toy.reset()
         toy.error = 0.0
-        state, measurement, _ = toy.observe()
-        session.on_frame(state, measurement, SimpleNamespace(progress_m=0.0, laps=0.0))
+        state, measurement, parked = toy.observe()  # at progress 0, on the line
+        session.on_frame(state, measurement, parked)
         for _ in range(4):
             now[0] += 0.01
-            session.on_frame(state, measurement, SimpleNamespace(progress_m=0.0, laps=0.0))
+            session.on_frame(state, measurement, parked)
         session.abort_episode()
     health = session.health
     assert health.episodes == 20 and health.progress_m == 0.0
@@ -244,3 +253,60 @@ def test_a_start_removes_the_temporary_files_of_a_killed_save(tmp_path):
         (tmp_path / name).write_bytes(b'')  # what a SIGKILL during a save leaves
     TrainingSession(small_config(), tmp_path, resume=True, tensorboard=False).close()
     assert not list(tmp_path.glob('.*.tmp'))
+
+
+def test_with_state_marks_the_replay_memory_holds_frames_marked_with_the_action_before(
+        tmp_path):
+    config = small_config(state_marks=True, lost_line_patience=2)
+    session = TrainingSession(config, tmp_path / 'run', tensorboard=False)
+    toy = ToyLine(2)
+    decisions = drive(session, toy, 120)
+    frames = session.agent.replay.state_dict()['frames'].numpy()
+    session.close()
+    columns = {0: 0, 1: 39, 2: 78}
+    taken = {decision.action_index for decision in decisions if not decision.episode_over}
+    marked = {column for frame in frames for column in columns.values()
+              if (frame[:6, column:column + 6] == 0).all()}
+    assert marked == {columns[action] for action in taken}
+    unmarked = sum(not any((frame[:6, column:column + 6] == 0).all()
+                           for column in columns.values()) for frame in frames)
+    # the first frame of each episode follows no action
+    assert unmarked == first_episode_starts(tmp_path / 'run') + session.in_episode
+
+
+def test_demonstrated_episodes_are_driven_by_vns_until_demonstration_steps(tmp_path):
+    config = small_config(demonstration_share=1.0, demonstration_steps=100, epsilon_end=0.0,
+                          epsilon_start=0.0, max_episode_steps=30)
+    session = TrainingSession(config, tmp_path / 'run', tensorboard=False)
+    toy = ToyLine(3)
+    plans, matched = [], []
+    while session.steps < 200:
+        plan = session.next_episode()
+        plans.append((session.steps, plan.demonstrated))
+        toy.reset()
+        reference = VnsController(10.0)
+        while True:
+            state, measurement, truth = toy.observe()
+            decision = session.on_frame(state, measurement, truth)
+            if decision.episode_over:
+                break
+            if plan.demonstrated:
+                matched.append(decision.action_index == reference.decide(measurement))
+            toy.step(decision.linear_x, decision.angular_z)
+    session.close()
+    assert all(demonstrated == (steps < 100) for steps, demonstrated in plans)
+    rows = read_csv(tmp_path / 'run' / 'episodes.csv')
+    assert [row['demonstrated'] == '1' for row in rows] == [shown for _, shown in plans]
+    assert any(demonstrated for _, demonstrated in plans)
+    assert any(not demonstrated for _, demonstrated in plans)
+    assert matched and all(matched)
+
+
+def test_join_starts_are_planned_on_their_share_of_episodes_the_same_for_a_seed(tmp_path):
+    def plans(share, name):
+        return [plan.reset_pose for plan in spun_plans(
+            small_config(seed=9, join_start_share=share), tmp_path / name, 40)]
+
+    assert set(plans(0.0, 'none')) == {'random'} and set(plans(1.0, 'all')) == {'join'}
+    half = plans(0.5, 'half')
+    assert 10 <= half.count('join') <= 30 and half == plans(0.5, 'again')

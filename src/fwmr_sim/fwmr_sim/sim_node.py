@@ -63,7 +63,7 @@ ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
 TRACK_FRAME = 'track'
 MODES = ('lockstep', 'realtime')
-RESET_POSES = ('start', 'random')
+RESET_POSES = ('start', 'random', 'join')
 # Parameters a running simulator takes; the others are fixed at start-up.
 RUNTIME_PARAMETERS = ('track', 'seed', 'reset_pose', 'use_sim_time')
 # Reliable with room for bursts: every lockstep command and every step's messages count.
@@ -91,8 +91,10 @@ class SimNodeSettings(Settings):
         'lockstep', "'lockstep': each /cmd_vel advances one control period; 'realtime': a "
         'wall-clock timer steps with the latest command', choices=MODES)
     reset_pose: str = setting(
-        'start', "where episodes start: 'start' (the track's start pose) or 'random' (a seeded "
-        'random pose on the line)', choices=RESET_POSES)
+        'start', "where episodes start: 'start' (the track's start pose), 'random' (a seeded "
+        "random pose on the line) or 'join' (0.3-1.2 m before the track's join, a turn of "
+        "more than 120 degrees within 20 cm; 'random' on a track without one)",
+        choices=RESET_POSES)
     cmd_timeout: float = setting(
         0.5, 'realtime: a command older than this (s, wall clock) stops the robot', 0.01, 60.0)
     lockstep_republish_period: float = setting(
@@ -258,7 +260,8 @@ class FwmrSimNode(Node):
             self._episode_time_offset += self.sim.sim_time + self._config.control_period
         with self._simulations_lock:
             self.sim = self._next_simulation
-        self.sim.reset(seed=self._next_seed, random_start=self.reset_pose == 'random')
+        self.sim.reset(seed=self._next_seed, random_start=self.reset_pose != 'start',
+                       before_join=self.reset_pose == 'join')
         self._next_seed = None
         self.episode += 1
         self._latest_command = (0.0, 0.0)

@@ -39,6 +39,9 @@ FLOOR_GREY = 230
 LINE_GREY = 25
 # The floor raster extends this far beyond the line: more than the camera sees from the line.
 FLOOR_MARGIN = 0.75
+# How far before a join (m of arc length) a ``before_join`` start lies: VNS started there
+# loses the line 39-73 steps later and finds it again (docs/benchmarks.md, 2026-12-24).
+JOIN_START_RANGE = (0.3, 1.2)
 # Camera jitter: mount height (m) and tilt (rad) move by up to this much per episode.
 CAMERA_HEIGHT_JITTER = 0.005
 CAMERA_TILT_JITTER = math.radians(2.0)
@@ -236,20 +239,26 @@ class FwmrSimulation:
         self._rest_state = client.saveState()
 
     def reset(self, seed: Optional[int] = None, random_start: bool = False,
-              pose: Optional[Tuple[float, float, float]] = None) -> None:
+              pose: Optional[Tuple[float, float, float]] = None,
+              before_join: bool = False) -> None:
         """
         Start a new episode at ``track.start``, at a random pose on the line, or at ``pose``.
 
         ``seed`` re-seeds this instance's generator first (otherwise it continues). A random
         start takes a uniform arc length on the track, then a lateral offset and a heading error
-        uniform within ``start_lateral_noise`` and ``start_yaw_noise``. ``pose`` (x, y, yaw),
+        uniform within ``start_lateral_noise`` and ``start_yaw_noise``. ``before_join``, on a
+        track with a join (``Track.join_s``), starts on the centreline a uniform
+        ``JOIN_START_RANGE`` before it instead (elsewhere it is ignored). ``pose`` (x, y, yaw),
         when given, is used as it is. The robot starts at rest, sim time 0, progress 0; the
         parts of the world that ``randomize_*`` switch on are drawn anew.
         """
         if seed is not None:
             self._seed(seed)
+        join_s = self.track.join_s if before_join and pose is None else None
         if pose is not None:
             x, y, yaw = pose
+        elif join_s is not None:
+            x, y, yaw = self.track.pose_at(join_s - self._rng.uniform(*JOIN_START_RANGE))
         elif random_start:
             x, y, yaw = self.track.pose_at(self._rng.uniform(0.0, self.track.length))
             offset = self._rng.uniform(-1.0, 1.0) * self.config.start_lateral_noise

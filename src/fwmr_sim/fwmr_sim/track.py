@@ -32,6 +32,10 @@ import numpy as np
 
 DEFAULT_LINE_WIDTH = 0.025
 SAMPLE_SPACING = 0.005
+# A join: the centreline turns by more than JOIN_TURN within JOIN_SPAN (an acute meeting of a
+# curve and a straight, where the line leaves the camera's view).
+JOIN_TURN = math.radians(120.0)
+JOIN_SPAN = 0.2
 # Track images are decoded whole; beyond this a header is a decompression bomb, not a map.
 MAX_IMAGE_PIXELS = 40_000_000
 # The search grid covers the track's bounds grown by this much (m).
@@ -162,6 +166,30 @@ class Track:
         if self.closed:
             return np.mod(s, self.length)
         return np.clip(s, 0.0, self.length)
+
+    @cached_property
+    def join_s(self) -> float | None:
+        """
+        Return the arc length of the track's sharpest turn when it is a join, else None.
+
+        The turn at ``s`` is the heading change between ``s - JOIN_SPAN / 2`` and
+        ``s + JOIN_SPAN / 2`` (sampled every cm); a join turns more than ``JOIN_TURN``.
+        """
+        step = 0.01
+        s = np.arange(0.0, self.length, step)
+        half = JOIN_SPAN / 2.0
+        turn = np.abs(wrap_angle(self.pose_at(s + half)[2] - self.pose_at(s - half)[2]))
+        sharpest = int(turn.argmax())
+        if turn[sharpest] <= JOIN_TURN:
+            return None
+        # A corner turns as much over every window that holds it: take the middle of them.
+        plateau = turn >= turn[sharpest] - 1e-9
+        before = after = 0
+        while before < len(s) and plateau[(sharpest - before - 1) % len(s)]:
+            before += 1
+        while after < len(s) and plateau[(sharpest + after + 1) % len(s)]:
+            after += 1
+        return float(self._wrap_s(s[sharpest] + (after - before) * step / 2.0))
 
     def pose_at(self, s):
         """

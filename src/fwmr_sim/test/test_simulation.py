@@ -8,7 +8,7 @@ several headings.
 
 import math
 
-from fwmr_sim.simulation import FwmrSimulation, SimConfig
+from fwmr_sim.simulation import FwmrSimulation, JOIN_START_RANGE, SimConfig
 from fwmr_sim.track import Track
 import numpy as np
 import pytest
@@ -132,6 +132,36 @@ def test_random_starts_lie_on_the_line(sim, track):
     assert np.ptp(starts) > track.length / 2.0
     sim.reset()
     assert sim.pose == pytest.approx(track.start, abs=1e-6)
+
+
+def test_a_start_before_the_join_lies_on_the_line_before_it_and_elsewhere_is_random():
+    teardrop = Track('teardrop', [(0.0, 0.0), (3.0, 0.0), (0.0, 0.6)])
+    with FwmrSimulation(teardrop, SimConfig()) as sim:
+        distances = []
+        for seed in range(12):
+            sim.reset(seed=seed, random_start=True, before_join=True)
+            x, y, yaw = sim.pose
+            arc_length, lateral = teardrop.nearest(x, y)
+            assert abs(lateral) < 1e-6
+            assert yaw == pytest.approx(teardrop.pose_at(arc_length)[2], abs=1e-6)
+            distances.append(teardrop.join_s - arc_length)
+        assert min(distances) >= JOIN_START_RANGE[0] - 1e-6
+        assert max(distances) <= JOIN_START_RANGE[1] + 1e-6
+        assert np.ptp(distances) > 0.5
+        # deterministic for a seed
+        sim.reset(seed=3, before_join=True)
+        first = sim.pose
+        sim.reset(seed=3, before_join=True)
+        assert sim.pose == pytest.approx(first)
+
+
+def test_before_join_on_a_track_without_one_is_the_start_it_would_be_without(sim, track):
+    assert track.join_s is None
+    for random_start in (False, True):
+        sim.reset(seed=4, random_start=random_start)
+        expected = sim.pose
+        sim.reset(seed=4, random_start=random_start, before_join=True)
+        assert sim.pose == pytest.approx(expected)
 
 
 def test_progress_is_signed_and_continuous_across_the_seam(sim, track):

@@ -189,3 +189,13 @@ def test_rasterize_paints_line_with_its_width():
 def test_rasterize_rejects_huge_raster():
     with pytest.raises(TrackError, match='megapixel'):
         builtin_track('oval').rasterize(1e-5)
+
+
+def test_a_join_is_the_middle_of_a_turn_of_more_than_120_degrees_within_20_cm():
+    # A thin triangle: its 169-degree corner at (3, 0) is a join; the 90- and 101-degree ones
+    # are not.
+    triangle = Track('teardrop', [(0.0, 0.0), (3.0, 0.0), (0.0, 0.6)])
+    assert triangle.join_s == pytest.approx(3.0, abs=0.01)
+    assert triangle.reversed().join_s == pytest.approx(triangle.length - 3.0, abs=0.01)
+    assert square_track().join_s is None
+    assert circle_track(radius=0.1).join_s is None

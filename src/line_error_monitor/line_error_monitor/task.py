@@ -48,9 +48,11 @@ class LineFollowingTask:
         return self.simulation.track
 
     def reset(self, seed: Optional[int] = None, random_start: bool = False,
-              pose: Optional[Tuple[float, float, float]] = None) -> Observation:
+              pose: Optional[Tuple[float, float, float]] = None,
+              before_join: bool = False) -> Observation:
         """Start an episode (see ``FwmrSimulation.reset``) and observe its first frame."""
-        self.simulation.reset(seed=seed, random_start=random_start, pose=pose)
+        self.simulation.reset(seed=seed, random_start=random_start, pose=pose,
+                              before_join=before_join)
         return self.observe()
 
     def step(self, linear_x: float, angular_z: float) -> Observation:

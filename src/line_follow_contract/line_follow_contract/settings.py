@@ -147,10 +147,17 @@ def parameter_text(value: Any) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, (list, tuple)):
-        return '[' + ','.join(parameter_text(item) for item in value) + ']'
+        # Quoted: in a flow sequence rcl's YAML parser takes 'seed:1' for a mapping.
+        return '[' + ','.join(_quoted(item) if isinstance(item, str) else parameter_text(item)
+                              for item in value) + ']'
     if isinstance(value, str):
-        return "''" if value == '' else value
+        return value if value and yaml.safe_load(value) == value else _quoted(value)
     return repr(value)
+
+
+def _quoted(text: str) -> str:
+    """Return ``text`` as a single-quoted YAML scalar."""
+    return "'" + text.replace("'", "''") + "'"
 
 
 def parameter_file_text(node_name: str, values: Mapping[str, Any]) -> str:

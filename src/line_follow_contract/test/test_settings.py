@@ -8,6 +8,7 @@ from line_follow_contract.settings import (load_parameter_file, parameter_defaul
                                            parameter_table, parameter_text, ParameterError,
                                            setting, Settings)
 import pytest
+import rclpy
 
 
 @dataclass(frozen=True)
@@ -99,9 +100,28 @@ def test_help_lists_each_parameter_with_default_range_and_description():
     assert "  mode = 'fast': a mode (one of: fast, slow)" in lines
 
 
+ROUND_TRIPS = [True, 0.5, 3, '', 'seed:1', '12', 'true', "it's", ['a', 'b'],
+               ['seed:1', 'reversed:acute:2'], [1, 2], [0.5, 1.5], [True, False]]
+
+
 def test_parameter_text_is_what_ros_args_read_back():
-    assert [parameter_text(value) for value in (True, 0.5, 3, '', 'seed:1', ['a', 'b'])] == [
-        'true', '0.5', '3', "''", 'seed:1', '[a,b]']
+    assert [parameter_text(value) for value in (True, 0.5, 3, '', 'seed:1', '12', ['a'])] == [
+        'true', '0.5', '3', "''", 'seed:1', "'12'", "['a']"]
+    arguments = ['--ros-args']
+    for index, value in enumerate(ROUND_TRIPS):
+        arguments += ['-p', f'value_{index}:={parameter_text(value)}']
+    context = rclpy.Context()
+    rclpy.init(args=arguments, context=context)
+    try:
+        node = rclpy.create_node('round_trip', context=context,
+                                 automatically_declare_parameters_from_overrides=True)
+        read_back = [node.get_parameter(f'value_{index}').value
+                     for index in range(len(ROUND_TRIPS))]
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert [list(value) if isinstance(value, (list, tuple)) or hasattr(value, 'tolist')
+            else value for value in read_back] == ROUND_TRIPS
 
 
 def test_a_written_parameter_file_loads_back_to_the_same_values(tmp_path):
