@@ -169,6 +169,31 @@ def reward_fn(name: str) -> RewardFunction:
 
 
 @dataclass(frozen=True)
+class JoinTerms:
+    """
+    The reward terms for acute joins (``EpisodeRules``), each at its neutral value by default.
+
+    The field names are ``DqnConfig``'s: ``JoinTerms.from_config(config)`` takes them over.
+    """
+
+    off_line_reward: float = TERMINAL_REWARD
+    reward_error: str = 'rectangle'
+    turn_reversal_cost: float = 0.0
+    off_line_shaping: float = 0.0
+    gamma: float = 0.99
+
+    def __post_init__(self) -> None:
+        if self.reward_error not in REWARD_ERRORS:
+            raise ValueError(f'unknown reward_error {self.reward_error!r}; choose one of '
+                             f'{", ".join(REWARD_ERRORS)}')
+
+    @classmethod
+    def from_config(cls, config) -> 'JoinTerms':
+        """Return the terms of a ``DqnConfig`` (or anything with its field names)."""
+        return cls(**{name: getattr(config, name) for name in cls.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
 class StepOutcome:
     """The judgement of one step: its reward and whether (and why) the episode ended."""
 
@@ -190,8 +215,8 @@ class EpisodeRules:
     episode always costs -2. Termination takes precedence over truncation
     (``max_episode_steps`` reached). Call ``start_episode`` at every reset.
 
-    Three terms help a policy through acute joins, where the line leaves the view (each off at
-    its default):
+    Three terms (``JoinTerms``) help a policy through acute joins, where the line leaves the
+    view (each off at its default):
 
     * ``reward_error='moment'``: the reward scores the image moment's error instead of the
       rectangle's while the line is in view (whether the robot is off the line is still the
@@ -206,21 +231,12 @@ class EpisodeRules:
     """
 
     def __init__(self, reward: str, actions: Sequence[Action], max_episode_steps: int,
-                 lost_line_patience: int = 0, *, off_line_reward: float = TERMINAL_REWARD,
-                 reward_error: str = 'rectangle', turn_reversal_cost: float = 0.0,
-                 off_line_shaping: float = 0.0, gamma: float = 0.99) -> None:
-        if reward_error not in REWARD_ERRORS:
-            raise ValueError(f'unknown reward_error {reward_error!r}; choose one of '
-                             f'{", ".join(REWARD_ERRORS)}')
+                 lost_line_patience: int = 0, terms: JoinTerms = JoinTerms()) -> None:
         self.reward = reward_fn(reward)
         self.actions = tuple(actions)
         self.max_episode_steps = max_episode_steps
         self.lost_line_patience = lost_line_patience
-        self.off_line_reward = off_line_reward
-        self.reward_error = reward_error
-        self.turn_reversal_cost = turn_reversal_cost
-        self.off_line_shaping = off_line_shaping
-        self.gamma = gamma
+        self.terms = terms
         self._off_line = 0
         self._progress_m = math.nan
         self._cross_track_m = math.nan
@@ -230,9 +246,7 @@ class EpisodeRules:
     def from_config(cls, config, actions: Sequence[Action]) -> 'EpisodeRules':
         """Return the rules a ``DqnConfig`` (or anything with its field names) asks for."""
         return cls(config.reward, actions, config.max_episode_steps, config.lost_line_patience,
-                   off_line_reward=config.off_line_reward, reward_error=config.reward_error,
-                   turn_reversal_cost=config.turn_reversal_cost,
-                   off_line_shaping=config.off_line_shaping, gamma=config.gamma)
+                   JoinTerms.from_config(config))
 
     def start_episode(self, progress_m: float | None = None,
                       cross_track_m: float | None = None) -> None:
@@ -249,27 +263,27 @@ class EpisodeRules:
         progress = _known(progress_m)
         # NaN when either end is unknown: the reward then falls back on the command.
         advance_m, self._progress_m = progress - self._progress_m, progress
-        action = self.actions[action_index]
+        action, terms = self.actions[action_index], self.terms
         off_line = episode_terminated(error_px, seen)
         scored_error = error_px
-        if self.reward_error == 'moment' and not off_line and math.isfinite(moment_error_px):
+        if terms.reward_error == 'moment' and not off_line and math.isfinite(moment_error_px):
             scored_error = moment_error_px
         reward = self.reward(action, scored_error, seen, advance_m)
         was_off_line = self._off_line > 0
         self._off_line = self._off_line + 1 if off_line else 0
         ends = self._off_line > self.lost_line_patience
         if off_line and not ends:
-            reward = self.off_line_reward
+            reward = terms.off_line_reward
         previous = self._previous_action
         self._previous_action = action_index
         if previous is not None and action.angular_z * self.actions[previous].angular_z < 0.0:
-            reward -= self.turn_reversal_cost
+            reward -= terms.turn_reversal_cost
         previous_cross_track, self._cross_track_m = self._cross_track_m, _known(cross_track_m)
-        if self.off_line_shaping and (off_line or was_off_line):
+        if terms.off_line_shaping and (off_line or was_off_line):
             # Unknown ground truth at either end (NaN) pays nothing.
-            shaping = abs(previous_cross_track) - self.gamma * abs(self._cross_track_m)
+            shaping = abs(previous_cross_track) - terms.gamma * abs(self._cross_track_m)
             if math.isfinite(shaping):
-                reward += self.off_line_shaping * shaping
+                reward += terms.off_line_shaping * shaping
         if ends:
             return StepOutcome(reward, True, False, self._off_line_reason(error_px, seen))
         if episode_steps >= self.max_episode_steps:

@@ -4,8 +4,8 @@ import math
 
 from dqn_agent.config import preset, saved_config
 from dqn_agent.reward import (corrected_reward, episode_terminated, EpisodeRules,
-                              FORWARD_STEP_M, IDLE_COST, paper_reward, precision_reward,
-                              progress_reward, reward_fn, turn_weight)
+                              FORWARD_STEP_M, IDLE_COST, JoinTerms, paper_reward,
+                              precision_reward, progress_reward, reward_fn, turn_weight)
 from line_follow_contract.actions import Action, PAPER_ACTIONS
 import pytest
 
@@ -281,6 +281,8 @@ def test_off_line_shaping_pays_for_coming_back_toward_the_line_only_off_the_line
     assert lost[0] == lost[1]
 
 
-def test_the_rules_refuse_an_unknown_reward_error():
+def test_the_join_terms_refuse_an_unknown_reward_error_and_take_the_configs_values():
+    assert JoinTerms.from_config(preset('joins')) == JoinTerms(-0.25, 'moment', 1.0, 50.0, 0.99)
+    assert JoinTerms.from_config(preset('default')) == JoinTerms()
     with pytest.raises(ValueError, match='reward_error'):
-        EpisodeRules('progress', PAPER_ACTIONS, 10, reward_error='centroid')
+        JoinTerms(reward_error='centroid')
