@@ -49,7 +49,8 @@ class Controller:
 
     def wait_for_frame(self, timeout=20.0):
         spin_until(self.node, lambda: self.frames and self.cmd_vel.get_subscription_count() > 0
-                   and self.odometry, timeout, 'the first frame and the /cmd_vel subscription')
+                   and self.odometry and self.ground_truth, timeout,
+                   'the first frame, its odometry and ground truth, the /cmd_vel subscription')
 
     def step(self, linear_x, angular_z) -> Image:
         """Answer the last frame with a command; return the next new frame."""
@@ -98,12 +99,14 @@ def test_lockstep_gives_one_new_frame_per_command_never_a_stale_one(controller):
     for index, command in enumerate(commands, start=1):
         frame = controller.step(*command)
         assert stamp_ns(frame) == round(index * CONTROL_PERIOD * 1e9)
+        # Every frame's odometry and ground truth carry its stamp (they follow the frame).
+        # Waited for frame by frame: a reliable topic keeps only its last 10 messages for a
+        # reader that acknowledges late (a loaded machine), so a burst could lose one.
+        spin_until(controller.node, lambda: stamp_ns(controller.ground_truth[-1]) == stamp_ns(
+            frame) and stamp_ns(controller.odometry[-1]) == stamp_ns(frame), 5.0,
+            'the ground truth and odometry of the frame')
     stamps = distinct_stamps(controller.frames[first:])
     assert stamps == [round(k * CONTROL_PERIOD * 1e9) for k in range(len(commands) + 1)]
-    # Every frame's odometry and ground truth carry its stamp (they follow the frame).
-    spin_until(controller.node, lambda: stamp_ns(controller.ground_truth[-1]) == stamps[-1]
-               and stamp_ns(controller.odometry[-1]) == stamps[-1], 5.0,
-               'the last ground truth and odometry')
     assert set(stamps) <= {stamp_ns(msg) for msg in controller.odometry}
     assert set(stamps) <= {stamp_ns(msg) for msg in controller.ground_truth}
     assert controller.ground_truth[-1].point.y > 0.3
