@@ -309,6 +309,7 @@ class TrainingSession:
     def _finish_episode(self, index: int, terminated: bool, truncated: bool) -> None:
         robot = self._robots[index]
         episode, robot.episode = robot.episode, None
+        robot.demonstrator = robot.demonstration_draws = None  # next_episode plans anew
         robot.episodes += 1
         self._rewards.append(episode.reward)
         forward_share = episode.forward_actions / max(episode.steps, 1)
