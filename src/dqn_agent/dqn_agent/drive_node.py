@@ -30,7 +30,7 @@ from geometry_msgs.msg import PointStamped
 from line_camera.measurement_codec import measurement_from_msgs
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
 from line_follow_contract.launcher import ChildSpec, describe_exit
-from line_follow_contract.lockstep import LockstepController, LockstepSettings
+from line_follow_contract.lockstep import LockstepController, LockstepSettings, PendingFrames
 from line_follow_contract.message_codecs import stamp_to_ns
 from line_follow_contract.runtime import run_node
 from line_follow_contract.settings import parameter_table, setting
@@ -44,8 +44,6 @@ from .policy import GreedyPolicy
 from .supervisor import GraphSupervisor, nodes_already_running
 
 NODE_NAME = 'dqn_drive'
-# Frames of different stamps kept while their other half is on its way (state marks).
-MAX_PENDING_FRAMES = 8
 
 
 @dataclass(frozen=True)
@@ -95,8 +93,8 @@ class DqnDriveNode(LockstepController):
                                    f'{self.policy.network.numerics.name}; state '
                                    f'{self.policy.network.size} px)')
         self._episode_gap_ns = int(settings.episode_gap_s * 1e9)
-        # Frames waiting for their other half (state marks): stamp -> [state, measurement].
-        self._pending: dict[int, list] = {}
+        # Frames waiting for their other half (state marks): [state, measurement].
+        self._pending = PendingFrames(lambda: [None, None])
         self.create_subscription(Image, 'line_camera/state', self._on_state,
                                  qos_profile_sensor_data)
         if self.policy is not None and self.policy.needs_measurement:
@@ -161,15 +159,10 @@ class DqnDriveNode(LockstepController):
         """Keep one half of a frame; drive once both halves of a stamp are in."""
         if stamp_ns == self.last_stamp_ns:
             return
-        halves = self._pending.setdefault(stamp_ns, [None, None])
+        halves = self._pending.parts(stamp_ns)
         halves[part] = value
-        if any(half is None for half in halves):
-            while len(self._pending) > MAX_PENDING_FRAMES:
-                del self._pending[min(self._pending)]
-            return
-        for older in [key for key in self._pending if key <= stamp_ns]:
-            del self._pending[older]
-        self._drive(stamp_ns, *halves)
+        if all(half is not None for half in halves):
+            self._drive(stamp_ns, *self._pending.take(stamp_ns))
 
     def _drive(self, stamp_ns: int, state, measurement) -> None:
         last = self.last_stamp_ns

@@ -22,7 +22,7 @@ from typing import Optional
 from geometry_msgs.msg import PointStamped
 from line_camera.measurement_codec import measurement_from_msgs
 from line_follow_contract.image_conversion import ImageConversionError, state_to_ndarray
-from line_follow_contract.lockstep import LockstepController, LockstepSettings
+from line_follow_contract.lockstep import LockstepController, LockstepSettings, PendingFrames
 from line_follow_contract.message_codecs import decode_track_error, stamp_to_ns
 from line_follow_contract.parameters import declare
 from line_follow_contract.runtime import ThrottledErrorLog
@@ -57,8 +57,6 @@ def train_parameter_table(preset_name: str) -> dict:
 
 
 PARAMETERS = train_parameter_table('default')
-# Frames of different stamps kept while their other half is on its way.
-MAX_PENDING_FRAMES = 8
 # Seconds between two log lines about one kind of bad state image (as line_camera's default).
 BAD_STATE_LOG_INTERVAL_S = 5.0
 # Stalls in a row (each stall_timeout s without a frame, then a reset) before a robot of a
@@ -90,7 +88,7 @@ class DqnTrainNode(LockstepController):
         self.fleet = None
         self.in_flight = False
         self._stalls = 0
-        self._frames: dict = {}
+        self._frames = PendingFrames(_Frame)
         self._current_track = None
         # Frames count from the first reset on; earlier ones only tell the stamp to beat.
         self.started = False
@@ -118,12 +116,7 @@ class DqnTrainNode(LockstepController):
         last = self.last_stamp_ns
         if last is not None and stamp_ns <= last:
             return None  # a republished or late copy of a frame already answered
-        frame = self._frames.get(stamp_ns)
-        if frame is None:
-            frame = self._frames[stamp_ns] = _Frame()
-            while len(self._frames) > MAX_PENDING_FRAMES:
-                del self._frames[min(self._frames)]
-        return frame
+        return self._frames.parts(stamp_ns)
 
     def _on_state(self, msg: Image) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
@@ -140,7 +133,7 @@ class DqnTrainNode(LockstepController):
 
     def _skip_frame(self, stamp_ns: int) -> None:
         """Forget a frame without a usable state, and cut off the episode it would continue."""
-        self._frames.pop(stamp_ns, None)
+        self._frames.drop(stamp_ns)
         # Between episodes the stall timer resets again: a camera sending only bad states
         # costs one reset per stall_timeout, not a loop of them.
         if (self.started and self.session.robot_in_episode(self.robot)
@@ -172,8 +165,7 @@ class DqnTrainNode(LockstepController):
         if frame.state is None or frame.line_error is None or (
                 self._needs_moment and frame.moment_error is None):
             return
-        for older in [key for key in self._frames if key <= stamp_ns]:
-            del self._frames[older]
+        self._frames.take(stamp_ns)
         self.accept_frame(stamp_ns)
         if not self.started:
             return  # a frame from before our first reset: only its stamp matters

@@ -11,11 +11,14 @@ controller must answer each frame exactly once (docs/ARCHITECTURE.md, "Lockstep 
   never re-sends a command, which would double-step: :meth:`LockstepController.on_stall`;
 * on stop it sends a zero Twist, so the robot does not keep the last command:
   :meth:`LockstepController.publish_stop`.
+
+A controller that needs several messages of one frame (state, errors, ground truth) collects
+them by stamp in :class:`PendingFrames`.
 """
 
 from dataclasses import dataclass
 import time
-from typing import Optional, Type
+from typing import Callable, Dict, Generic, Optional, Type, TypeVar
 
 from geometry_msgs.msg import Twist
 from line_follow_contract.parameters import declare
@@ -29,6 +32,48 @@ CMD_VEL_TOPIC = 'cmd_vel'
 STOP_ACK_TIMEOUT_S = 1.0
 # The stall check runs at least this often (and four times per stall_timeout).
 MAX_STALL_CHECK_PERIOD_S = 1.0
+# Frames of different stamps kept while their other parts are on their way.
+MAX_PENDING_FRAMES = 8
+
+PartsT = TypeVar('PartsT')
+
+
+class PendingFrames(Generic[PartsT]):
+    """
+    The parts of frames still coming in, by stamp: at most ``limit`` frames, the oldest dropped.
+
+    ``parts(stamp)`` returns the frame's parts (``new_parts()`` for a stamp not seen yet);
+    ``take(stamp)`` removes them, and every older frame's, once the frame is answered;
+    ``drop(stamp)`` forgets one frame.
+    """
+
+    def __init__(self, new_parts: Callable[[], PartsT], limit: int = MAX_PENDING_FRAMES):
+        self._new_parts = new_parts
+        self._limit = limit
+        self._frames: Dict[int, PartsT] = {}
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def parts(self, stamp_ns: int) -> PartsT:
+        """Return the parts of the frame stamped ``stamp_ns``, new ones for a new stamp."""
+        parts = self._frames.get(stamp_ns)
+        if parts is None:
+            parts = self._frames[stamp_ns] = self._new_parts()
+            while len(self._frames) > self._limit:
+                del self._frames[min(self._frames)]
+        return parts
+
+    def take(self, stamp_ns: int) -> PartsT:
+        """Remove and return the frame's parts; older frames are forgotten with it."""
+        parts = self._frames[stamp_ns]
+        for older in [key for key in self._frames if key <= stamp_ns]:
+            del self._frames[older]
+        return parts
+
+    def drop(self, stamp_ns: int) -> None:
+        """Forget the frame stamped ``stamp_ns`` (if it is kept)."""
+        self._frames.pop(stamp_ns, None)
 
 
 @dataclass(frozen=True)

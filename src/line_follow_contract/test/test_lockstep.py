@@ -4,7 +4,7 @@ from dataclasses import dataclass
 import time
 
 from geometry_msgs.msg import Twist
-from line_follow_contract.lockstep import LockstepController, LockstepSettings
+from line_follow_contract.lockstep import LockstepController, LockstepSettings, PendingFrames
 from line_follow_contract.settings import parameter_table
 import pytest
 import rclpy
@@ -144,3 +144,17 @@ def test_stop_sends_a_zero_twist(loop):
     loop.controller.publish_stop()
     loop.spin_until(lambda: len(loop.commands) == 2, 'the zero Twist')
     assert (loop.commands[-1].linear.x, loop.commands[-1].angular.z) == (0.0, 0.0)
+
+
+def test_pending_frames_keep_parts_by_stamp_and_forget_the_oldest_and_the_answered():
+    pending = PendingFrames(dict, limit=3)
+    pending.parts(10)['state'] = 'a'
+    assert pending.parts(10) == {'state': 'a'}
+    for stamp in (20, 30, 40):
+        pending.parts(stamp)['state'] = stamp
+    assert len(pending) == 3 and pending.parts(10) == {}  # 10 was the oldest: dropped
+    pending.drop(10)
+    assert pending.take(30) == {'state': 30}
+    assert len(pending) == 1 and pending.parts(40) == {'state': 40}  # 20 went with 30
+    pending.drop(99)  # a stamp not kept: nothing to forget
+    assert len(pending) == 1
