@@ -19,6 +19,8 @@ dqn_agent:
     double_dqn: true
     loss: huber
     max_grad_norm: 10.0
+    prioritized_replay_alpha: 0.0
+    prioritized_replay_beta0: 0.4
     n_step: 3
     frame_stack: 1
     state_size: 84

@@ -119,6 +119,13 @@ class DqnConfig(Settings):
                                  'huber = smooth L1', choices=LOSSES)
     max_grad_norm: float = setting(10.0, 'Clip the gradient to this global L2 norm (0 = off)',
                                    0.0, 1e6)
+    prioritized_replay_alpha: float = setting(
+        0.0, 'Prioritized replay: draw transitions in proportion to (|TD error| + 0.001) ** '
+        'this (Schaul et al. 2016, proportional; 0.6 is theirs); 0 = uniform, as SB3 and the '
+        'paper', 0.0, 2.0)
+    prioritized_replay_beta0: float = setting(
+        0.4, 'Prioritized replay: importance-sampling exponent at step 0, raised linearly to '
+        '1 at total_steps (0.4 as in Schaul et al.)', 0.0, 1.0)
     n_step: int = setting(3, 'Steps of reward summed before bootstrapping (1 = the paper)',
                           1, 100)
     frame_stack: int = setting(1, 'Consecutive state frames given to the network (1 = the '

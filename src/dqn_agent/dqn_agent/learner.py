@@ -3,8 +3,10 @@ The learning side of the DQN: learning network, target network, optimizer and on
 
 One ``Learner.update()`` is SB3's DQN step: sample a minibatch, compute (Double) DQN n-step
 targets with the target network, take one Adam step on the Huber or squared TD loss, copy the
-target network when due. How the networks compute (dtype, layout, first layer) is the
-learner's ``numerics`` (``dqn_agent.numerics``); what they compute is the same.
+target network when due. With prioritized replay the loss is weighted by the batch's
+importance-sampling weights, and its TD errors go back to the replay as priorities. How the
+networks compute (dtype, layout, first layer) is the learner's ``numerics``
+(``dqn_agent.numerics``); what they compute is the same.
 """
 
 from dataclasses import dataclass
@@ -73,7 +75,7 @@ class Learner:
         # zero in the thread that runs the update (they are far below Adam's eps anyway).
         torch.set_flush_denormal(True)
         with self.replay_lock:
-            batch = self.replay.sample(self.config.batch_size)
+            batch = self.replay.sample(self.config.batch_size, self._importance_exponent())
         states, actions, returns, next_states, discounts = self._tensors(batch)
         with self.numerics.autocast(self.device):
             q_values = self.net(states).gather(1, actions[:, None]).squeeze(1).float()
@@ -86,9 +88,16 @@ class Learner:
                     next_q = next_target_q.max(dim=1).values
                 td_target = returns + discounts * next_q
         if self.config.loss == 'huber':
-            loss = functional.smooth_l1_loss(q_values, td_target)
+            losses = functional.smooth_l1_loss(q_values, td_target, reduction='none')
         else:
-            loss = 0.5 * functional.mse_loss(q_values, td_target)
+            losses = 0.5 * functional.mse_loss(q_values, td_target, reduction='none')
+        if batch.weights is None:
+            loss = losses.mean()
+        else:
+            loss = (torch.from_numpy(batch.weights).to(self.device) * losses).mean()
+            with self.replay_lock:
+                self.replay.update_priorities(
+                    batch, (td_target - q_values).detach().cpu().numpy())
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.config.max_grad_norm > 0:
@@ -98,6 +107,12 @@ class Learner:
         if updates % self.config.target_update_interval == 0:
             self.target.load_state_dict(self.net.state_dict())
         self.stats = AgentStats(float(loss.detach()), float(q_values.detach().mean()), updates)
+
+    def _importance_exponent(self) -> float:
+        """Return prioritized replay's beta: beta0 at step 0, 1 from total_steps on."""
+        beta0 = self.config.prioritized_replay_beta0
+        done = self.stats.updates * self.config.train_frequency / self.config.total_steps
+        return beta0 + (1.0 - beta0) * min(1.0, done)
 
     def state_dict(self) -> dict:
         """Return the learning side of a checkpoint: both networks, optimizer, counters."""

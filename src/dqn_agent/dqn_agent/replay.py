@@ -14,7 +14,16 @@ observation where the episode was cut, as if it had gone on.
 Transitions of several robots (``streams``) go into one memory, each robot's into a stream of
 its own: the ring is split into ``streams`` equal parts with a cursor each (SB3 keeps one
 column per environment), so a stack or an n-step window, which follow consecutive slots, never
-reaches into another robot's frames. Sampling is uniform over every stored transition.
+reaches into another robot's frames.
+
+Sampling is uniform over every stored transition, or, with ``priority_alpha`` > 0,
+proportional to priorities (Schaul et al. 2016, "Prioritized Experience Replay": the
+proportional variant). A transition's priority is ``(|TD error| + PRIORITY_EPSILON) **
+alpha`` of its latest update; a new one gets the largest priority yet, so each is drawn soon
+at least once. The batch then carries importance-sampling weights ``P(i) ** -beta`` divided
+by the batch's largest, which the learner multiplies into the loss. Priorities live in a
+ring field of their own; one cumulative sum over it per batch draws the slots (about 0.2 ms
+at 100,000 slots, against an update's 30 ms), so no sum tree is kept.
 """
 
 from collections import deque
@@ -28,7 +37,9 @@ import torch
 
 # The arrays that make up the ring (what share_memory moves).
 _RING_FIELDS = ('_frames', '_actions', '_rewards', '_terminated', '_truncated', '_has_action',
-                '_episode_step', '_cursor')
+                '_episode_step', '_cursor', '_priorities', '_max_priority')
+# Added to every |TD error| so that no stored transition's priority is 0 (never drawn again).
+PRIORITY_EPSILON = 1e-3
 
 
 @dataclass
@@ -38,7 +49,10 @@ class Batch:
 
     ``states``/``next_states`` are uint8 ``(B, frame_stack, H, W)``; the TD target of each row
     is ``returns + discounts * max_a Q(next_states, a)`` (``discounts`` already holds
-    ``gamma ** n`` and is 0 after a terminated transition).
+    ``gamma ** n`` and is 0 after a terminated transition). ``streams``/``starts`` say where
+    each row is stored (for ``ReplayBuffer.update_priorities``); ``weights`` are the
+    importance-sampling weights of prioritized sampling (float32, at most 1), None when
+    sampling is uniform.
     """
 
     states: np.ndarray
@@ -46,6 +60,9 @@ class Batch:
     returns: np.ndarray
     next_states: np.ndarray
     discounts: np.ndarray
+    streams: np.ndarray
+    starts: np.ndarray
+    weights: np.ndarray | None = None
 
 
 class FrameStack:
@@ -80,16 +97,22 @@ class ReplayBuffer:
     Use ``start_episode(first_frame)`` once per episode, then ``append(action, reward,
     next_frame, terminated, truncated)`` per step; after an append that ends the episode the
     next call must be ``start_episode``. With ``streams`` > 1 each call names its robot's
-    ``stream``; each stream holds ``capacity // streams`` frames.
+    ``stream``; each stream holds ``capacity // streams`` frames. With ``priority_alpha`` > 0
+    sampling is prioritized, and the learner reports each batch's TD errors back with
+    ``update_priorities``.
     """
 
     def __init__(self, capacity: int, frame_shape: tuple[int, int] = (STATE_SIZE, STATE_SIZE),
                  frame_stack: int = 1, n_step: int = 1, gamma: float = 0.99,
                  seed: int | Sequence[int] = 0,
-                 shared: dict[str, torch.Tensor] | None = None, streams: int = 1) -> None:
+                 shared: dict[str, torch.Tensor] | None = None, streams: int = 1,
+                 priority_alpha: float = 0.0) -> None:
         if streams < 1 or capacity // streams < frame_stack + n_step + 1:
             raise ValueError(f'replay capacity {capacity} is too small for {streams} '
                              f'stream(s) of frame_stack {frame_stack} and n_step {n_step}')
+        if priority_alpha < 0:
+            raise ValueError(f'replay priority_alpha must be >= 0, got {priority_alpha}')
+        self.priority_alpha = priority_alpha
         self.streams = streams
         # Each stream's part of the ring: slots [stream * part, (stream + 1) * part).
         self.part = capacity // streams
@@ -108,6 +131,9 @@ class ReplayBuffer:
         # Per stream, the absolute index of its next slot (slot = stream * part + index %
         # part), in an array so that a view in another process sees it move.
         self._cursor = np.zeros(streams, dtype=np.int64)
+        # Per slot, the sampling priority of its transition (0: no action stored there).
+        self._priorities = np.zeros(capacity, dtype=np.float64)
+        self._max_priority = np.ones(1, dtype=np.float64)
         self._shared = shared
         if shared is not None:
             for name in _RING_FIELDS:
@@ -124,7 +150,8 @@ class ReplayBuffer:
         """Return the replay memory of a ``DqnConfig``: one stream per robot."""
         return cls(config.replay_capacity, frame_shape=config.state_shape,
                    frame_stack=config.frame_stack, n_step=config.n_step, gamma=config.gamma,
-                   seed=(config.seed, 1), shared=shared, streams=config.robots)
+                   seed=(config.seed, 1), shared=shared, streams=config.robots,
+                   priority_alpha=config.prioritized_replay_alpha)
 
     def _held(self) -> np.ndarray:
         """Return the frames each stream holds."""
@@ -182,6 +209,7 @@ class ReplayBuffer:
         self._terminated[slot] = terminated
         self._truncated[slot] = truncated
         self._has_action[slot] = True
+        self._priorities[slot] = self._max_priority[0]
         self._write_frame(next_frame, self._episode_step[slot] + 1, stream)
         self._episode_open[stream] = not (terminated or truncated)
 
@@ -203,6 +231,7 @@ class ReplayBuffer:
         slot = self._slot(stream, index)
         self._frames[slot] = frame
         self._has_action[slot] = False
+        self._priorities[slot] = 0.0
         self._terminated[slot] = False
         self._truncated[slot] = False
         self._episode_step[slot] = episode_step
@@ -212,25 +241,63 @@ class ReplayBuffer:
         """Return True once at least ``batch_size`` complete transitions are stored."""
         return self.transitions >= batch_size + self.n_step
 
-    def sample(self, batch_size: int) -> Batch:
-        """Draw ``batch_size`` transitions uniformly with the seeded generator."""
+    def sample(self, batch_size: int, beta: float = 1.0) -> Batch:
+        """
+        Draw ``batch_size`` transitions with the seeded generator.
+
+        Uniformly, or by priority with importance-sampling exponent ``beta`` (0: no
+        correction, 1: full) where ``priority_alpha`` > 0.
+        """
         if not self.can_sample(batch_size):
             raise RuntimeError(f'only {self.transitions} transitions stored, need '
                                f'{batch_size + self.n_step}')
-        held = self._held()
-        # A position among every stored frame, then the stream and index that hold it.
-        firsts = np.cumsum(held) - held
+        draw = self._draw_by_priority if self.priority_alpha > 0 else self._draw_uniformly
         chosen: list[np.ndarray] = []
         missing = batch_size
         while missing > 0:
-            positions = self._rng.integers(0, int(held.sum()), size=2 * missing)
-            streams = np.searchsorted(firsts, positions, side='right') - 1
-            starts = self._cursor[streams] - held[streams] + positions - firsts[streams]
+            streams, starts = draw(2 * missing)
             valid = self._valid(streams, starts)
             chosen.append(np.stack([streams, starts])[:, valid][:, :missing])
             missing -= chosen[-1].shape[1]
         streams, starts = np.concatenate(chosen, axis=1)
-        return self._gather(streams, starts)
+        batch = self._gather(streams, starts)
+        if self.priority_alpha > 0:
+            # (N P(i)) ** -beta over the batch's largest: N and the priorities' sum cancel.
+            weights = (self._priorities[self._slot(streams, starts)]) ** -beta
+            batch.weights = (weights / weights.max()).astype(np.float32)
+        return batch
+
+    def _draw_uniformly(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Return (streams, starts) of ``count`` positions drawn among every stored frame."""
+        held = self._held()
+        firsts = np.cumsum(held) - held
+        positions = self._rng.integers(0, int(held.sum()), size=count)
+        streams = np.searchsorted(firsts, positions, side='right') - 1
+        return streams, self._cursor[streams] - held[streams] + positions - firsts[streams]
+
+    def _draw_by_priority(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Return (streams, starts) of ``count`` slots drawn in proportion to priority."""
+        cumulative = np.cumsum(self._priorities)
+        slots = np.searchsorted(cumulative, self._rng.random(count) * cumulative[-1],
+                                side='right')
+        slots = np.minimum(slots, self.capacity - 1)
+        streams = slots // self.part
+        oldest = self._cursor[streams] - self._held()[streams]
+        # The absolute index in [oldest, cursor) that the slot holds.
+        return streams, oldest + (slots % self.part - oldest) % self.part
+
+    def update_priorities(self, batch: Batch, td_errors: np.ndarray) -> None:
+        """
+        Set the priorities of a sampled batch's transitions from their TD errors.
+
+        Rows whose slot was written again since sampling (the ring moved on) are left alone.
+        """
+        oldest = self._cursor[batch.streams] - self._held()[batch.streams]
+        kept = batch.starts >= oldest
+        priorities = (np.abs(td_errors[kept]) + PRIORITY_EPSILON) ** self.priority_alpha
+        self._priorities[self._slot(batch.streams[kept], batch.starts[kept])] = priorities
+        if priorities.size:
+            self._max_priority[0] = max(self._max_priority[0], float(priorities.max()))
 
     def _valid(self, streams: np.ndarray, starts: np.ndarray) -> np.ndarray:
         """Transitions whose stack is still stored and whose n steps are all recorded."""
@@ -281,6 +348,8 @@ class ReplayBuffer:
             returns=returns.astype(np.float32),
             next_states=self._stacks(streams, starts + steps),
             discounts=discounts.astype(np.float32),
+            streams=streams,
+            starts=starts,
         )
 
     def _order(self, cursors: np.ndarray) -> np.ndarray:
@@ -307,6 +376,8 @@ class ReplayBuffer:
             'truncated': torch.from_numpy(self._truncated[order]),
             'has_action': torch.from_numpy(self._has_action[order]),
             'episode_step': torch.from_numpy(self._episode_step[order]),
+            'priorities': torch.from_numpy(self._priorities[order]),
+            'max_priority': float(self._max_priority[0]),
             'rng': self._rng.bit_generator.state,
         }
 
@@ -329,6 +400,11 @@ class ReplayBuffer:
                 raise ValueError(f'replay memory field {name} holds {len(values)} rows, '
                                  f'expected {held}')
             array[order] = values
+        # A memory saved before priorities existed: every stored transition as new.
+        self._max_priority[0] = state.get('max_priority', 1.0)
+        self._priorities[...] = 0.0
+        self._priorities[order] = (state['priorities'].numpy() if 'priorities' in state
+                                   else np.where(self._has_action[order], 1.0, 0.0))
         self._cursor[...] = cursors
         # Whatever episode was open when saving is over: training resumes with a new one.
         self._episode_open = [False] * self.streams

@@ -121,6 +121,45 @@ def test_first_update_uses_the_documented_target(double_dqn):
         assert agent.stats.last_loss == pytest.approx(float(expected), rel=1e-4)
 
 
+def test_prioritized_update_weights_the_loss_and_reports_td_errors_as_priorities():
+    config = small_config(loss='mse_half', n_step=1, learning_starts=10**6, batch_size=32,
+                          prioritized_replay_alpha=0.5, prioritized_replay_beta0=0.4,
+                          numerics=BASELINE.name)
+    with DqnAgent(config, 3) as agent:
+        run(agent, ToyTask(5), 300)
+        # unequal priorities, so that the importance-sampling weights differ
+        held = np.arange(len(agent.replay) - 1)
+        rows = copy.deepcopy(agent.replay).sample(1)
+        rows.streams, rows.starts = np.zeros_like(held), held
+        agent.replay.update_priorities(rows, np.random.default_rng(0).exponential(size=len(held)))
+        batch = copy.deepcopy(agent.replay).sample(32, beta=0.4)  # beta0: no update yet
+        assert batch.weights.min() < 0.9
+        learner = agent._schedule.learner
+        online, target = copy.deepcopy(learner.net), copy.deepcopy(learner.target)
+        with torch.no_grad():
+            q = online(torch.from_numpy(batch.states))[torch.arange(32), batch.actions]
+            next_states = torch.from_numpy(batch.next_states)
+            next_q = target(next_states)[torch.arange(32), online(next_states).argmax(1)]
+            td = torch.from_numpy(batch.returns) + torch.from_numpy(batch.discounts) * next_q - q
+            expected = (torch.from_numpy(batch.weights) * 0.5 * td ** 2).mean()
+        agent.update()
+        assert agent.stats.last_loss == pytest.approx(float(expected), rel=1e-4)
+        priorities = agent.replay.state_dict()['priorities'].numpy()
+        np.testing.assert_allclose(priorities[batch.starts], (td.abs().numpy() + 1e-3) ** 0.5,
+                                   rtol=1e-4)
+
+
+def test_the_learner_process_reports_priorities_into_the_shared_memory():
+    config = small_config(learner='process', learning_starts=50, prioritized_replay_alpha=0.6)
+    with DqnAgent(config, 3) as agent:
+        run(agent, ToyTask(4), 300)
+        agent.get_state()  # drains the learner
+        priorities = agent.replay.state_dict()['priorities'].numpy()
+        stored = priorities[priorities > 0]
+        # new transitions enter at the largest priority; updated ones hold their TD error's
+        assert agent.stats.updates > 50 and len(np.unique(stored)) > 50
+
+
 # A subnormal float32 (about 1e-39) and the float32 bit fields, handled as integers: float
 # arithmetic may flush subnormals (that is what is under test).
 SUBNORMAL_BITS = 0x000AE398

@@ -2,7 +2,7 @@
 
 import io
 
-from dqn_agent.replay import FrameStack, ReplayBuffer
+from dqn_agent.replay import Batch, FrameStack, ReplayBuffer
 import numpy as np
 import pytest
 import torch
@@ -224,3 +224,90 @@ def test_robots_streams_never_mix_frames_in_a_stack_nor_returns_across_robots():
     with pytest.raises(ValueError, match='streams'):
         ReplayBuffer(2 * 60, frame_shape=(2, 2), frame_stack=depth,
                      n_step=n_step).load_state_dict(replay.state_dict())
+
+
+def prioritized(capacity=200, alpha=1.0) -> ReplayBuffer:
+    """
+    Return a prioritized memory holding one terminated 60-step episode of 1x1 frames.
+
+    Transition k (stored at index k) has reward k.
+    """
+    replay = ReplayBuffer(capacity, frame_shape=(1, 1), n_step=1, seed=4, priority_alpha=alpha)
+    fill(replay, [[float(step) for step in range(60)]], ['terminated'], shape=(1, 1))
+    return replay
+
+
+def rows_at(starts: np.ndarray) -> Batch:
+    """Return a batch naming the transitions at ``starts`` of stream 0 (for priorities)."""
+    empty = np.zeros(0)
+    return Batch(empty, empty, empty, empty, empty, np.zeros(len(starts), dtype=np.int64),
+                 np.asarray(starts))
+
+
+EVERY_ROW = np.arange(60)
+
+
+def test_uniform_sampling_carries_no_weights_and_prioritized_weights_peak_at_one():
+    replay = ReplayBuffer(200, frame_shape=(1, 1), n_step=1, seed=4)
+    fill(replay, [[1.0] * 60], ['terminated'], shape=(1, 1))
+    assert replay.sample(8).weights is None
+    batch = prioritized().sample(16, beta=0.5)
+    # every transition is new, so all share the largest priority: equal weights of 1
+    assert batch.weights.dtype == np.float32 and np.allclose(batch.weights, 1.0)
+
+
+def test_sampling_follows_the_td_errors_reported_back():
+    replay = prioritized()
+    # the transition of reward 7.0 gets a TD error 100 times the others'
+    replay.update_priorities(rows_at(EVERY_ROW), np.where(EVERY_ROW == 7, 100.0, 1.0))
+    draws = np.concatenate([replay.sample(32, beta=1.0).returns for _ in range(50)])
+    share = np.mean(draws == 7.0)
+    # proportional to |error| + 0.001: 100 / (100 + 59 * 1) = 0.63 of the draws
+    assert 0.55 < share < 0.71, share
+    weighted = replay.sample(50, beta=1.0)
+    rare, common = weighted.returns == 7.0, weighted.returns != 7.0
+    assert rare.any() and common.any()
+    # beta 1 undoes the 100x preference: the frequent row weighs 1/100 of the others
+    assert np.allclose(weighted.weights[common], 1.0)
+    assert np.allclose(weighted.weights[rare], (1.001 / 100.001), rtol=1e-5)
+
+
+def test_a_new_transition_gets_the_largest_priority_yet():
+    replay = prioritized(alpha=0.5)
+    replay.update_priorities(rows_at(EVERY_ROW), np.full(60, 3.0))
+    replay.start_episode(frame(1, (1, 1)))
+    replay.append(0, 42.0, frame(2, (1, 1)), terminated=True, truncated=False)
+    # 59 transitions at (3.001 ** 0.5 = 1.73) and the new one at the largest seen
+    draws = np.concatenate([replay.sample(32).returns for _ in range(50)])
+    assert 0.005 < np.mean(draws == 42.0) < 0.05
+
+
+def test_priorities_of_overwritten_slots_are_left_to_their_new_transitions():
+    # 40 slots hold transitions 21..59 of the first episode
+    replay = prioritized(capacity=40)
+    batch = replay.sample(30)
+    # 21 new frames overwrite transitions 21..41 before the batch's errors come back
+    replay.start_episode(frame(1, (1, 1)))
+    for step in range(20):
+        replay.append(0, -1.0, frame(2, (1, 1)), terminated=step == 19, truncated=False)
+    replay.update_priorities(batch, np.full(30, 1e6))
+    draws = np.concatenate([replay.sample(30).returns for _ in range(10)])
+    # only the batch's rows that were still stored (42..59) took the huge priority
+    assert (draws >= 42.0).mean() > 0.99 and not (draws == -1.0).any()
+    assert np.isin(batch.starts, np.arange(42, 60)).any()
+
+
+def test_priorities_survive_a_state_dict_round_trip_and_older_memories_load():
+    replay = prioritized()
+    replay.update_priorities(rows_at(EVERY_ROW), np.where(EVERY_ROW == 7, 1000.0, 0.0))
+    state = replay.state_dict()
+    restored = ReplayBuffer(200, frame_shape=(1, 1), n_step=1, seed=4, priority_alpha=1.0)
+    restored.load_state_dict(state)
+    assert np.mean(restored.sample(50).returns == 7.0) > 0.9
+    older = {name: value for name, value in state.items()
+             if name not in ('priorities', 'max_priority')}
+    restored.load_state_dict(older)
+    draws = np.concatenate([restored.sample(50).returns for _ in range(10)])
+    assert 0.0 < np.mean(draws == 7.0) < 0.1
+    with pytest.raises(ValueError, match='priority_alpha'):
+        ReplayBuffer(200, priority_alpha=-0.5)
