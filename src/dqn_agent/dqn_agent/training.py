@@ -19,6 +19,11 @@ Every ``eval_interval`` steps a held-out evaluation (``dqn_agent.held_out``) dri
 of the policy one lap of each ``eval_tracks`` track in a child process; its rows go to
 ``eval.csv`` (``held_out.EVAL_CSV_COLUMNS``) and the best evaluation's snapshot is ``best.pt``
 (the bookkeeping is ``dqn_agent.held_out_rounds.HeldOutRounds``).
+
+Why this file is longer than the project's 400 lines: it is one class, the session's state
+machine, whose methods share its counters and logs; the parts that stand alone are modules of
+their own (``robot_episodes``, ``held_out_rounds``, ``run_log``, ``policy_health``,
+``checkpoint``, ``reward``).
 """
 
 from collections import deque

@@ -144,7 +144,7 @@ def area_downscale(gray: np.ndarray, factor: int) -> np.ndarray:
     return gray
 
 
-def preprocess_state(image: np.ndarray, size: int = 84) -> np.ndarray:
+def preprocess_state(image: np.ndarray, size: int = STATE_SIZE) -> np.ndarray:
     """
     Return the DQN state: the frame in grey, resized to ``(size, size)`` uint8 (INTER_AREA).
 

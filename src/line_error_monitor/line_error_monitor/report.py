@@ -166,6 +166,12 @@ def _cell(value, spec: str) -> str:
     return format(int(value) if spec == 'd' else value, spec)
 
 
+def _table_head(labels: Sequence[str], figures: Sequence[str]) -> List[str]:
+    """Return a Markdown table's header and rule: label columns, then right-aligned figures."""
+    return ['| ' + ' | '.join([*labels, *figures]) + ' |',
+            '|' + '---|' * len(labels) + '---:|' * len(figures)]
+
+
 def suite_section(name: str, results: Sequence[EvaluationResult], notes: Sequence[str],
                   figure: str) -> List[str]:
     """Return the Markdown of a suite's summary: one row per controller, notes, the figure."""
@@ -175,8 +181,7 @@ def suite_section(name: str, results: Sequence[EvaluationResult], notes: Sequenc
                  for controller in controllers}
     tracks = next(iter(summaries.values()))['tracks']
     lines = [f'## Suite `{name}`: {tracks} tracks never trained on', '',
-             '| controller | ' + ' | '.join(header for _, header, _ in SUMMARY_COLUMNS) + ' |',
-             '|---|' + '---:|' * len(SUMMARY_COLUMNS)]
+             *_table_head(['controller'], [header for _, header, _ in SUMMARY_COLUMNS])]
     for controller, summary in summaries.items():
         lines.append(f'| {controller} | ' + ' | '.join(
             str(summary[key]) if spec == 's' else _cell(summary[key], spec)
@@ -204,8 +209,7 @@ def markdown_report(results: Sequence[EvaluationResult], figures: Dict[str, List
         f'`{name}` ({by_key[(name, controllers[0])].track.length:.2f} m)' for name in tracks)]
     lines += ['', *suite]
     lines += ['', "## Table 4 (the paper's metric): MSE in m^2", '',
-              '| track | ' + ' | '.join(controllers) + ' |',
-              '|---|' + '---:|' * len(controllers)]
+              *_table_head(['track'], controllers)]
     for track in tracks:
         lines.append(f'| {track} | ' + ' | '.join(
             _cell(by_key[(track, name)].summary['mse_m2'], '.3e') for name in controllers)
@@ -219,8 +223,8 @@ def markdown_report(results: Sequence[EvaluationResult], figures: Dict[str, List
               '`rmse_m` next to it in results.csv.', '',
               '## Extended results (progress first: error statistics alone flatter a robot '
               'that parks on the line)', '',
-              '| track | controller | ' + ' | '.join(header for _, header, _ in TABLE_COLUMNS)
-              + ' |', '|---|---|' + '---:|' * len(TABLE_COLUMNS)]
+              *_table_head(['track', 'controller'],
+                           [header for _, header, _ in TABLE_COLUMNS])]
     for result in results:
         row = result_row(result)
         lines.append(f'| {result.track.name} | {result.controller} | ' + ' | '.join(
