@@ -17,7 +17,9 @@ Three presets:
   a 60-frame ``lost_line_patience`` at -0.25 a frame, the reward on the image moment, a
   reversal cost, ground-truth shaping while the line is out of view, VNS demonstrating a
   quarter of the episodes of the first 40,000 steps and half of the starts on tracks with a
-  join just before it. Not the default: other seeds do not lap every join yet.
+  join just before it; since a later round, prioritized replay too (on three seeds, 21, 22
+  and 20 of the suite's 24 lapped, against 14, 17 and 19 without it). Not the default: no
+  seed laps every join yet.
 
 Why ``progress`` is the default reward (``benchmarks/learning_benchmark.py
 --reward-alignment``): an agent maximises its reward per step, so we scored the image-moment
@@ -270,7 +272,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         'train_tracks': ['default'],
     },
     # The setting of the first DQN to lap all 24 tracks of the generalization suite, acute
-    # joins included (one seed of several; docs/benchmarks.md, 2026-12-24).
+    # joins included (one seed of several), with prioritized replay, which lapped more of them
+    # on each of three seeds (docs/benchmarks.md, 2026-12-24).
     'joins': {
         'lost_line_patience': 60,
         'off_line_reward': -0.25,
@@ -281,6 +284,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         'demonstration_share': 0.25,
         'demonstration_steps': 40_000,
         'join_start_share': 0.5,
+        'prioritized_replay_alpha': 0.6,
     },
 }
 

@@ -67,6 +67,7 @@ def test_presets():
     assert (joins.state_marks, joins.reward_error, joins.lost_line_patience) == (
         True, 'moment', 60)
     assert (joins.demonstration_share, joins.join_start_share) == (0.25, 0.5)
+    assert joins.prioritized_replay_alpha == 0.6 and DqnConfig().prioritized_replay_alpha == 0
     # everything the preset does not name is the default's
     named = set(PRESETS['joins'])
     assert {name: value for name, value in joins.values().items() if name not in named} == {
