@@ -22,8 +22,9 @@ proportional variant). A transition's priority is ``(|TD error| + PRIORITY_EPSIL
 alpha`` of its latest update; a new one gets the largest priority yet, so each is drawn soon
 at least once. The batch then carries importance-sampling weights ``P(i) ** -beta`` divided
 by the batch's largest, which the learner multiplies into the loss. Priorities live in a
-ring field of their own; one cumulative sum over it per batch draws the slots (about 0.2 ms
-at 100,000 slots, against an update's 30 ms), so no sum tree is kept.
+ring field of their own; one cumulative sum over it per batch draws the slots (0.4 ms more
+than a uniform batch at 100,000 slots, ``benchmarks/replay_benchmark.py``, against an
+update's 30 ms), so no sum tree is kept.
 """
 
 from collections import deque
