@@ -28,6 +28,7 @@ dqn_agent:
     reward: progress
     max_episode_steps: 1500
     lost_line_patience: 0
+    wrong_way_distance: 0.0
     off_line_reward: -2.0
     reward_error: rectangle
     turn_reversal_cost: 0.0

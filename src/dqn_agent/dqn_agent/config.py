@@ -150,6 +150,10 @@ class DqnConfig(Settings):
                                       "the reward's -2, so the policy can learn to find "
                                       'the line again (0 = the paper: terminate at once)',
                                       0, 10**6)
+    wrong_way_distance: float = setting(0.0, 'Terminate the episode (at -2) once the '
+                                             'ground-truth progress along the track falls '
+                                             "this far (m) below the episode's best: the "
+                                             'robot turned round (0 = never)', 0.0, 100.0)
     off_line_reward: float = setting(-2.0, 'Reward of each frame off the line while '
                                            'lost_line_patience lasts (the frame that ends the '
                                            'episode costs -2 whatever this is; -2 = the '

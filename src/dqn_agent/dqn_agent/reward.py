@@ -211,9 +211,14 @@ class EpisodeRules:
     progress. Off the line (lost, or |error| > 220 px) every frame costs ``off_line_reward``
     (the reward's -2 by default); the episode terminates once the robot has been off the line
     for more than ``lost_line_patience`` frames in a row (0: at the first such frame, the
-    paper's rule), so a policy can learn to find the line again. The frame that ends the
-    episode always costs -2. Termination takes precedence over truncation
-    (``max_episode_steps`` reached). Call ``start_episode`` at every reset.
+    paper's rule), so a policy can learn to find the line again. It also terminates once the
+    ground-truth progress has fallen ``wrong_way_distance`` metres below the episode's best
+    (0: never): the robot turned round, at a join or onto a neighbouring line. A frame of a
+    line followed backwards looks like one followed forwards, so every backward step kept in
+    the replay memory teaches that ordinary frames cost; ending the episode there keeps them
+    out and charges the turn round itself. The frame that ends the episode always costs -2.
+    Termination takes precedence over truncation (``max_episode_steps`` reached). Call
+    ``start_episode`` at every reset.
 
     Three terms (``JoinTerms``) help a policy through acute joins, where the line leaves the
     view (each off at its default):
@@ -231,14 +236,17 @@ class EpisodeRules:
     """
 
     def __init__(self, reward: str, actions: Sequence[Action], max_episode_steps: int,
-                 lost_line_patience: int = 0, terms: JoinTerms = JoinTerms()) -> None:
+                 lost_line_patience: int = 0, terms: JoinTerms = JoinTerms(),
+                 wrong_way_distance: float = 0.0) -> None:
         self.reward = reward_fn(reward)
         self.actions = tuple(actions)
         self.max_episode_steps = max_episode_steps
         self.lost_line_patience = lost_line_patience
         self.terms = terms
+        self.wrong_way_distance = wrong_way_distance
         self._off_line = 0
         self._progress_m = math.nan
+        self._best_progress_m = math.nan
         self._cross_track_m = math.nan
         self._previous_action: int | None = None
 
@@ -246,13 +254,13 @@ class EpisodeRules:
     def from_config(cls, config, actions: Sequence[Action]) -> 'EpisodeRules':
         """Return the rules a ``DqnConfig`` (or anything with its field names) asks for."""
         return cls(config.reward, actions, config.max_episode_steps, config.lost_line_patience,
-                   JoinTerms.from_config(config))
+                   JoinTerms.from_config(config), config.wrong_way_distance)
 
     def start_episode(self, progress_m: float | None = None,
                       cross_track_m: float | None = None) -> None:
         """Begin an episode at ground-truth progress and cross-track distance (None: unknown)."""
         self._off_line = 0
-        self._progress_m = _known(progress_m)
+        self._progress_m = self._best_progress_m = _known(progress_m)
         self._cross_track_m = _known(cross_track_m)
         self._previous_action = None
 
@@ -286,9 +294,19 @@ class EpisodeRules:
                 reward += terms.off_line_shaping * shaping
         if ends:
             return StepOutcome(reward, True, False, self._off_line_reason(error_px, seen))
+        backwards_m = self._backwards_m(progress)
+        if self.wrong_way_distance and backwards_m >= self.wrong_way_distance:
+            return StepOutcome(TERMINAL_REWARD, True, False,
+                               f'wrong way: {backwards_m:.2f} m back from the best progress')
         if episode_steps >= self.max_episode_steps:
             return StepOutcome(reward, False, True, f'{self.max_episode_steps} steps reached')
         return StepOutcome(reward, False, False, '')
+
+    def _backwards_m(self, progress_m: float) -> float:
+        """Return how far ``progress_m`` lies below the episode's best (NaN while unknown)."""
+        if math.isfinite(progress_m) and not progress_m <= self._best_progress_m:
+            self._best_progress_m = progress_m
+        return self._best_progress_m - progress_m
 
     def _off_line_reason(self, error_px: float, seen: bool) -> str:
         lost = not seen or not math.isfinite(error_px)

@@ -8,8 +8,10 @@ episodes stay out of the policy's health), ``total_steps`` (after the episode), 
 ``reward`` (sum), ``average_reward`` (mean of the last 100 episodes' reward, the paper's
 Figure 9), ``forward_share`` (share of actions that drive forward), ``progress_m`` and
 ``laps`` (ground truth at the episode's end, nan without ground truth), ``terminated``,
-``truncated`` (both 0 for an episode cut off by the caller), ``epsilon``, ``loss`` (last
-update) and ``wall_time_s`` (training time so far, carried over on resume). Values are
+``truncated`` (both 0 for an episode cut off by the caller), ``end`` (why it ended: the
+episode rules' reason, such as ``line lost`` or ``wrong way: ...``, or the caller's for a cut
+off one), ``epsilon``, ``loss`` (last update) and ``wall_time_s`` (training time so far,
+carried over on resume). Values are
 written as every CSV of the workspace writes them
 (``line_follow_contract.csv_cells``).
 
@@ -29,8 +31,8 @@ from .held_out import EVAL_CSV_COLUMNS, EvaluationRound
 
 CSV_COLUMNS = ('episode', 'robot', 'demonstrated', 'total_steps', 'n_step', 'reward',
                'average_reward',
-               'forward_share', 'progress_m', 'laps', 'terminated', 'truncated', 'epsilon',
-               'loss', 'wall_time_s')
+               'forward_share', 'progress_m', 'laps', 'terminated', 'truncated', 'end',
+               'epsilon', 'loss', 'wall_time_s')
 EPISODES_CSV = 'episodes.csv'
 EVAL_CSV = 'eval.csv'
 # Columns of an episode row that also go to TensorBoard (as episode/<name>).

@@ -246,7 +246,8 @@ class TrainingSession:
             decisions[index] = self._command(self._robots[frame.robot], actions[index])
         self._checkpoint_and_evaluate()
         for index, outcome in ended:
-            self._finish_episode(frames[index].robot, outcome.terminated, outcome.truncated)
+            self._finish_episode(frames[index].robot, outcome.terminated, outcome.truncated,
+                                 outcome.reason)
             decisions[index] = Decision(-1, 0.0, 0.0, True, outcome.reason)
         return decisions
 
@@ -304,14 +305,15 @@ class TrainingSession:
             return
         self.agent.abandon_episode(robot)
         self._log.cut_off(self.episodes, reason, self.steps)
-        self._finish_episode(robot, False, False)
+        self._finish_episode(robot, False, False, reason)
 
     def _command(self, robot: RobotState, action: int) -> Decision:
         robot.last_action = action
         chosen = self.actions[action]
         return Decision(action, chosen.linear_x, chosen.angular_z, False)
 
-    def _finish_episode(self, index: int, terminated: bool, truncated: bool) -> None:
+    def _finish_episode(self, index: int, terminated: bool, truncated: bool,
+                        end: str) -> None:
         robot = self._robots[index]
         episode, robot.episode = robot.episode, None
         robot.demonstrator = robot.demonstration_draws = None  # next_episode plans anew
@@ -328,7 +330,7 @@ class TrainingSession:
             'reward': episode.reward, 'average_reward': self.average_reward,
             'forward_share': forward_share, 'progress_m': episode.progress_m,
             'laps': episode.laps, 'terminated': int(terminated), 'truncated': int(truncated),
-            'epsilon': self.agent.epsilon, 'loss': stats.last_loss,
+            'end': end, 'epsilon': self.agent.epsilon, 'loss': stats.last_loss,
             'wall_time_s': self.wall_time_s,
         }
         self.episodes += 1

@@ -213,6 +213,36 @@ def test_the_paper_preset_keeps_the_paper_rules_and_a_patience_is_resumed_as_sav
     assert saved_config(saved).lost_line_patience == 0
 
 
+def test_falling_back_the_wrong_way_distance_from_the_best_progress_terminates():
+    rules = EpisodeRules('progress', PAPER_ACTIONS, max_episode_steps=100,
+                         wrong_way_distance=0.2)
+    rules.start_episode(4.0)
+    for step, progress_m in enumerate((4.5, 5.0, 4.9, 4.81), 1):
+        assert not rules.judge(1, 0.0, True, step, progress_m).terminated
+    ended = rules.judge(1, 0.0, True, 5, 4.79)
+    assert (ended.reward, ended.terminated, ended.truncated) == (-2.0, True, False)
+    assert ended.reason == 'wrong way: 0.21 m back from the best progress'
+    # a new episode measures from its own start, also one that begins behind the last best
+    rules.start_episode(1.0)
+    assert not rules.judge(1, 0.0, True, 1, 0.85).terminated
+    assert rules.judge(1, 0.0, True, 2, 0.79).terminated
+    # unknown ground truth neither ends an episode nor moves its best
+    rules.start_episode(None)
+    assert not any(rules.judge(1, 0.0, True, step, None).terminated for step in (1, 2))
+    assert not rules.judge(1, 0.0, True, 3, 3.0).terminated
+    assert rules.judge(1, 0.0, True, 4, 2.75).terminated
+
+
+def test_without_a_wrong_way_distance_driving_backwards_only_costs():
+    rules = EpisodeRules.from_config(preset('default'), PAPER_ACTIONS)
+    assert rules.wrong_way_distance == 0.0
+    rules.start_episode(10.0)
+    backwards = [rules.judge(1, 0.0, True, step, 10.0 - step * STEP_M) for step in (1, 50, 99)]
+    assert [(outcome.terminated, outcome.truncated) for outcome in backwards] == [
+        (False, False), (False, False), (False, False)]
+    assert all(outcome.reward < 0 for outcome in backwards)
+
+
 def joins_rules(**overrides) -> EpisodeRules:
     """Return the rules of the ``joins`` preset, with ``overrides``."""
     return EpisodeRules.from_config(preset('joins', **overrides), PAPER_ACTIONS)

@@ -85,7 +85,7 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path, rew
     toy = ToyLine(0)
     rules = EpisodeRules(reward, PAPER_ACTIONS, config.max_episode_steps, 3)
     expected_rewards, episode_reward, episode_steps, previous = [], 0.0, 0, None
-    ends, forward_shares, forward = [], [], 0
+    ends, forward_shares, forward, decision_reasons = [], [], 0, []
     for _ in range(600):
         if not session.in_episode:
             toy.reset()
@@ -101,10 +101,10 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path, rew
             forward += previous == 1
         if decision.episode_over:
             expected_rewards.append(episode_reward)
-            ends.append((episode_steps, outcome.terminated, outcome.truncated))
+            ends.append((episode_steps, outcome.terminated, outcome.truncated, outcome.reason))
             forward_shares.append(forward / episode_steps)
             episode_reward, episode_steps, previous, forward = 0.0, 0, None, 0
-            assert decision.reason
+            decision_reasons.append(decision.reason)
         else:
             previous = decision.action_index
             action = PAPER_ACTIONS[decision.action_index]
@@ -115,7 +115,7 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path, rew
     rows = read_csv(tmp_path / 'run' / 'episodes.csv')
     assert tuple(rows[0]) == CSV_COLUMNS
     assert len(rows) == len(expected_rewards) == session.episodes > 5
-    for number, (row, reward, (length, terminated, truncated), share) in enumerate(
+    for number, (row, reward, (length, terminated, truncated, end), share) in enumerate(
             zip(rows, expected_rewards, ends, forward_shares)):
         assert int(row['episode']) == number
         assert float(row['reward']) == pytest.approx(reward, abs=1e-4)
@@ -123,13 +123,17 @@ def test_episodes_are_logged_with_rewards_from_the_previous_action(tmp_path, rew
         assert row['terminated'] == str(int(terminated))
         assert row['truncated'] == str(int(truncated))
         assert int(row['terminated']) + int(row['truncated']) == 1
+        assert row['end'] == end == decision_reasons[number]
         assert float(row['average_reward']) == pytest.approx(
             np.mean(expected_rewards[max(0, number - 99):number + 1]), abs=1e-3)
         assert float(row['forward_share']) == pytest.approx(share, abs=1e-5)
         if truncated:
             assert length == config.max_episode_steps
-    assert any(truncated for _, _, truncated in ends)
-    assert any(terminated for _, terminated, _ in ends)
+    assert any(truncated for _, _, truncated, _ in ends)
+    assert any(terminated for _, terminated, _, _ in ends)
+    reasons = {end for _, _, _, end in ends}
+    assert f'{config.max_episode_steps} steps reached' in reasons
+    assert any(end.startswith(('line lost for 4', '|error|')) for end in reasons)
     assert int(rows[-1]['total_steps']) <= session.steps
     assert (tmp_path / 'run' / 'last.pt').is_file()  # checkpoint cadence: 150 steps
     assert list((tmp_path / 'run' / 'tensorboard').glob('events.out.tfevents.*'))
