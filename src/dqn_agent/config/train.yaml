@@ -61,6 +61,7 @@ dqn_agent:
     - reversed:seed:902
     - seed:903
     eval_max_steps: 3000
+    eval_lost_patience: 10
     save_replay: false
     torch_threads: 1
     learner: process

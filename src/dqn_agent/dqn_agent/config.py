@@ -216,6 +216,10 @@ class DqnConfig(Settings):
         'the report, so what selects best.pt is not what reports it)')
     eval_max_steps: int = setting(3_000, 'Step budget of one held-out lap (a lap of a '
                                          'procedural track takes 450-700 steps)', 10, 10**6)
+    eval_lost_patience: int = setting(10, 'Frames in a row without the line that end a '
+                                          'held-out lap as lost (10 = the report; its '
+                                          '--suite gives 60, time enough to find the line '
+                                          'again past an acute join)', 1, 10**6)
     save_replay: bool = setting(False, 'Store the replay memory in checkpoints (large: '
                                        'replay_capacity x 7 kB)')
     torch_threads: int = setting(1, 'torch intra-op threads (1: leaves the other core to '

@@ -6,7 +6,10 @@ Every ``eval_interval`` steps the training session writes a snapshot of the acti
 each ``eval_tracks`` track, in one process without ROS (``line_error_monitor.evaluation``
 over ``line_error_monitor.task.LineFollowingTask``, the in-process twin of the graph), while
 training goes on. The child takes only the CPU time the graph leaves (``lower_priority``). The
-session polls it between episodes; one evaluation runs at a time.
+session polls it between episodes; one evaluation runs at a time. A lap ends as lost after
+``eval_lost_patience`` frames in a row without the line: 10 by default, as the report's own
+tracks, too few for an acute join, where the line is out of view for 30-40 frames; the report's
+``--suite`` allows 60.
 
 An evaluation ranks by laps first (held-out tracks lapped), then by the RMSE of the line
 error over those tracks: ``EvaluationRound.score``. The default tracks are procedural seeds
@@ -79,9 +82,13 @@ class EvaluationRound:
                 f'RMSE {self.rmse_px:.1f} px')
 
 
-def evaluate_checkpoint(checkpoint: str | os.PathLike, tracks: list[str],
-                        max_steps: int) -> list[TrackOutcome]:
-    """Drive the checkpoint's greedy policy one lap on each track; return the outcomes."""
+def evaluate_checkpoint(checkpoint: str | os.PathLike, tracks: list[str], max_steps: int,
+                        lost_patience: int) -> list[TrackOutcome]:
+    """
+    Drive the checkpoint's greedy policy one lap on each track; return the outcomes.
+
+    A lap ends as lost after ``lost_patience`` frames in a row without the line.
+    """
     from fwmr_sim.track_specs import resolve_track
     from line_error_monitor.evaluation import evaluate
 
@@ -90,7 +97,8 @@ def evaluate_checkpoint(checkpoint: str | os.PathLike, tracks: list[str],
     controller = make_controller(checkpoint=str(checkpoint))
     outcomes = []
     for spec in tracks:
-        result = evaluate(controller, resolve_track(spec), seeds=(0,), steps=max_steps, laps=1)
+        result = evaluate(controller, resolve_track(spec), seeds=(0,), steps=max_steps, laps=1,
+                          lost_patience=lost_patience)
         summary, episode = result.summary, result.episodes[0]
         outcomes.append(TrackOutcome(spec, int(episode.laps), float(episode.progress_m),
                                      int(episode.steps), episode.ended,
@@ -122,10 +130,12 @@ def lower_priority() -> str:
 class HeldOutEvaluator:
     """Evaluate snapshots in a child process, one at a time; ``poll`` returns the results."""
 
-    def __init__(self, directory: Path, tracks: list[str], max_steps: int) -> None:
+    def __init__(self, directory: Path, tracks: list[str], max_steps: int,
+                 lost_patience: int) -> None:
         self.directory = directory
         self.tracks = list(tracks)
         self.max_steps = max_steps
+        self.lost_patience = lost_patience
         self._child: subprocess.Popen | None = None
         self._pending: tuple[int, int, float, Path, Path] | None = None
 
@@ -149,7 +159,7 @@ class HeldOutEvaluator:
             # mid-lap; the session ends it (``close``).
             self._child = subprocess.Popen(
                 [sys.executable, '-m', 'dqn_agent.held_out', str(snapshot), str(result),
-                 str(self.max_steps), *self.tracks],
+                 str(self.max_steps), str(self.lost_patience), *self.tracks],
                 stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
                 start_new_session=True)
         self._pending = (evaluation, total_steps, wall_time_s, snapshot, result)
@@ -190,12 +200,13 @@ class HeldOutEvaluator:
 
 def main(argv: list[str] | None = None) -> int:
     """Evaluate CHECKPOINT on TRACKS and write the outcomes to RESULT (the child's entry)."""
-    checkpoint, result, max_steps, *tracks = sys.argv[1:] if argv is None else argv
+    arguments = sys.argv[1:] if argv is None else argv
+    checkpoint, result, max_steps, lost_patience, *tracks = arguments
     import torch
 
     lower_priority()
     torch.set_num_threads(1)
-    outcomes = evaluate_checkpoint(checkpoint, tracks, int(max_steps))
+    outcomes = evaluate_checkpoint(checkpoint, tracks, int(max_steps), int(lost_patience))
     temporary = Path(f'{result}.tmp')
     temporary.write_text(json.dumps([asdict(outcome) for outcome in outcomes]),
                          encoding='utf-8')

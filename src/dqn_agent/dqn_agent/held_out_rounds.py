@@ -34,7 +34,8 @@ class HeldOutRounds:
         """Schedule evaluations after ``steps`` trained steps (none with ``eval_interval`` 0)."""
         if self.config.eval_interval:
             self.evaluator = HeldOutEvaluator(self.directory, self.config.eval_tracks,
-                                              self.config.eval_max_steps)
+                                              self.config.eval_max_steps,
+                                              self.config.eval_lost_patience)
             self.directory.mkdir(exist_ok=True)
             self._next_step = self._due_after(steps)
 

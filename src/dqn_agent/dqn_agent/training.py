@@ -58,7 +58,7 @@ NUMERICS_FILE = 'numerics.json'
 # Fields that may differ between a run and its resumption: they do not change what is learned.
 RESUME_OVERRIDABLE = ('total_steps', 'checkpoint_interval', 'save_replay', 'torch_threads',
                       'learner', 'numerics', 'eval_interval', 'eval_tracks', 'eval_max_steps',
-                      'device')
+                      'eval_lost_patience', 'device')
 EVAL_DIR = 'eval'
 # The demonstrator's dead band: VNS's lowest-RMSE one on the generalization suite (vns.py).
 DEMONSTRATION_DEAD_BAND_PX = 10.0

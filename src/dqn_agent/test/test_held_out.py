@@ -8,7 +8,8 @@ import subprocess
 import sys
 
 from dqn_agent.checkpoint import load_checkpoint
-from dqn_agent.held_out import EVAL_CSV_COLUMNS, EvaluationRound, TrackOutcome
+from dqn_agent.held_out import (EVAL_CSV_COLUMNS, evaluate_checkpoint, EvaluationRound,
+                                TrackOutcome)
 from dqn_agent.run_dir import BEST_CHECKPOINT
 from dqn_agent.run_log import EVAL_CSV
 from dqn_agent.training import TrainingSession
@@ -93,6 +94,34 @@ def test_a_real_evaluation_writes_eval_csv_and_its_snapshot_becomes_best_pt(tmp_
     assert any(notice.startswith('eval @60: ') and 'best.pt' in notice for notice in notices)
     assert progress.evaluation.startswith('eval @60: ')
     assert not list((tmp_path / 'run' / 'eval').iterdir())  # no snapshot or result left
+
+
+def test_the_lost_patience_reaches_the_evaluation_child(tmp_path, monkeypatch):
+    import line_error_monitor.evaluation as evaluation
+
+    patiences = []
+    real_evaluate = evaluation.evaluate
+
+    def recording_evaluate(*args, **kwargs):
+        patiences.append(kwargs['lost_patience'])
+        return real_evaluate(*args, **kwargs)
+
+    config = small_config(eval_interval=60, eval_tracks=['oval'], eval_max_steps=20,
+                          total_steps=60, checkpoint_interval=10**6, eval_lost_patience=37)
+    session = TrainingSession(config, tmp_path / 'run')
+    try:
+        train_until(session, ToyLine(1), 60)
+        session.finish_evaluation()
+        child = session._held_out.evaluator
+        assert child.lost_patience == 37
+        snapshot = tmp_path / 'run' / BEST_CHECKPOINT
+        monkeypatch.setattr(evaluation, 'evaluate', recording_evaluate)
+        [outcome] = evaluate_checkpoint(snapshot, ['oval'], 20, child.lost_patience)
+    finally:
+        session.close()
+    assert patiences == [37] and outcome.steps <= 20
+    with pytest.raises(ValueError, match='eval_lost_patience'):
+        small_config(eval_lost_patience=0)
 
 
 def test_best_pt_follows_laps_first_then_rmse_and_survives_a_resume(tmp_path):
