@@ -18,8 +18,10 @@ Three presets:
   reversal cost, ground-truth shaping while the line is out of view, VNS demonstrating a
   quarter of the episodes of the first 40,000 steps and half of the starts on tracks with a
   join just before it; since a later round, prioritized replay too (on three seeds, 21, 22
-  and 20 of the suite's 24 lapped, against 14, 17 and 19 without it). Not the default: no
-  seed laps every join yet.
+  and 20 of the suite's 24 lapped, against 14, 17 and 19 without it); since the round after
+  that, two acute joins among the held-out tracks, driven at a 60-frame patience, so that
+  ``best.pt`` can be a snapshot that gets through one. Not the default: no seed laps every
+  join yet.
 
 Why ``progress`` is the default reward (``benchmarks/learning_benchmark.py
 --reward-alignment``): an agent maximises its reward per step, so we scored the image-moment
@@ -75,6 +77,8 @@ LEARNERS = ('sync', 'thread', 'process')
 CPU_AFFINITIES = ('auto', 'none')
 DEVICES = ('auto', 'cpu', 'cuda')
 NUMERICS_SETTINGS = ('auto', 'measure') + ALL_NAMES
+# Procedural seeds that no preset trains on and the report does not drive (seed:1001..1003).
+HELD_OUT_TRACKS = ('seed:901', 'reversed:seed:902', 'seed:903')
 # Parameters of older runs that no longer exist; a resumed run ignores them.
 RETIRED_PARAMETERS = ('bf16_autocast',)  # the numerics are timed, not read off a flag
 # Parameters added since a run may have been saved, at the values that reproduce such a run
@@ -211,7 +215,7 @@ class DqnConfig(Settings):
                                          'process while training goes on (eval.csv; best.pt '
                                          'is the best evaluation); 0 = none', 0, 10**9)
     eval_tracks: list[str] = setting(
-        ['seed:901', 'reversed:seed:902', 'seed:903'],
+        list(HELD_OUT_TRACKS),
         'Tracks of the held-out evaluation, never trained on (and not the seed:1001..1003 of '
         'the report, so what selects best.pt is not what reports it)')
     eval_max_steps: int = setting(3_000, 'Step budget of one held-out lap (a lap of a '
@@ -293,6 +297,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         'demonstration_steps': 40_000,
         'join_start_share': 0.5,
         'prioritized_replay_alpha': 0.6,
+        # Held-out joins, driven with the suite's patience, let best.pt be a snapshot that
+        # gets through one: at patience 10 no snapshot laps a join, so joins never ranked.
+        'eval_tracks': [*HELD_OUT_TRACKS, 'acute:901', 'reversed:acute:902'],
+        'eval_lost_patience': 60,
     },
 }
 

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 from dqn_agent.config import ConfigError, DqnConfig, preset, PRESETS, saved_config
+from fwmr_sim.track_specs import resolve_track
 from line_follow_contract.settings import (parameter_file_text, parameter_names, parameter_table,
                                            Settings)
 import pytest
@@ -68,6 +69,12 @@ def test_presets():
         True, 'moment', 60)
     assert (joins.demonstration_share, joins.join_start_share) == (0.25, 0.5)
     assert joins.prioritized_replay_alpha == 0.6 and DqnConfig().prioritized_replay_alpha == 0
+    # the default's held-out tracks plus two acute joins, driven with the suite's patience
+    assert joins.eval_tracks[:3] == DqnConfig().eval_tracks
+    extra = joins.eval_tracks[3:]
+    assert extra and all(resolve_track(spec).join_s is not None for spec in extra)
+    assert not set(joins.eval_tracks) & set(joins.train_tracks)
+    assert joins.eval_lost_patience == 60 and DqnConfig().eval_lost_patience == 10
     # everything the preset does not name is the default's
     named = set(PRESETS['joins'])
     assert {name: value for name, value in joins.values().items() if name not in named} == {
