@@ -21,7 +21,7 @@ With ``--robots 1,2,4`` every graph trainer runs once per robot count, side by s
 round, with the same replay ratio (one update per ``train_frequency`` steps of all robots
 together): total environment steps/s, and learner updates/s (the checkpoint's update count
 over the training time since the warm-up ended, interpolated between episode ends).
-Per-process CPU is shown for one robot only.
+Each process kind's CPU per step is summed over the robots (all ``fwmr_sim`` together, ...).
 
 The figure is environment steps per second while learning, read from each run's
 ``episodes.csv`` (steps and wall time at the end of each episode), so start-up and the warm-up
@@ -39,6 +39,7 @@ the run (``/proc/stat``).
     python benchmarks/throughput_benchmark.py --set cpu_affinity=none --repeat 2
     python benchmarks/throughput_benchmark.py --trainers serial,graph-bare,thread,serial
     python benchmarks/throughput_benchmark.py --trainers graph-bare --robots 1,2,4
+    python benchmarks/throughput_benchmark.py --trainers graph --robots 2 --set batch_wait=0.0
 """
 
 import argparse
@@ -51,12 +52,14 @@ import time
 
 from dqn_agent.calibration import choose_update_numerics
 from dqn_agent.checkpoint import load_checkpoint
-from dqn_agent.config import preset
+from dqn_agent.config import DqnConfig, preset
 from dqn_agent.inprocess import parse_assignment, train_in_process
 from dqn_agent.network import QNetwork
 from dqn_agent.numerics import describe_cpu, Numerics
+from dqn_agent.train_node import TrainNodeSettings
 from line_follow_contract.runtime import prepare_process
-from line_follow_contract.testing import child_processes, isolate_ros_graph, NodeProcess
+from line_follow_contract.settings import parameter_names
+from line_follow_contract.testing import child_process_list, isolate_ros_graph, NodeProcess
 import torch
 
 POLL_PERIOD_S = 0.1
@@ -83,16 +86,16 @@ def learning_rate_of(run_dir: Path, learning_starts: int) -> tuple:
     return steps / seconds, steps, seconds
 
 
-def cpu_seconds(pids: dict) -> dict:
-    """Return ``{name: user + system CPU seconds}`` of the processes still alive."""
+def cpu_seconds(processes: list) -> dict:
+    """Return ``{name: user + system CPU seconds}`` of ``[(name, pid)]`` alive, summed by name."""
     ticks = os.sysconf('SC_CLK_TCK')
     usage = {}
-    for name, pid in pids.items():
+    for name, pid in processes:
         try:
             fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
         except OSError:
             continue
-        usage[name] = (int(fields[11]) + int(fields[12])) / ticks
+        usage[name] = usage.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / ticks
     return usage
 
 
@@ -122,10 +125,10 @@ def run_graph(run_dir: Path, overrides: dict, learning_starts: int,
         if len(rows) > seen and rows[-1][0] >= learning_starts:
             # The learner process is a multiprocessing child: its command line names no
             # executable.
-            pids = {name if not name.startswith('-') else 'dqn_agent/train learner': pid
-                    for name, pid in child_processes(train.pid).items()}
-            pids['dqn_agent/train'] = train.pid
-            sample = (rows[-1][0], cpu_seconds(pids))
+            processes = [(name if not name.startswith('-') else 'dqn_agent/train learner', pid)
+                         for name, pid in child_process_list(train.pid)]
+            processes.append(('dqn_agent/train', train.pid))
+            sample = (rows[-1][0], cpu_seconds(processes))
             first = first or sample
             last = sample
         seen = len(rows)
@@ -133,8 +136,7 @@ def run_graph(run_dir: Path, overrides: dict, learning_starts: int,
     if train.wait(timeout=60) != 0:
         raise RuntimeError(f'the graph run failed:\n{train.output()}')
     cpu_ms = {}
-    if first is not None and last is not None and last[0] > first[0] and (
-            overrides.get('robots', 1) == 1):
+    if first is not None and last is not None and last[0] > first[0]:
         cpu_ms = {name: (last[1][name] - first[1].get(name, 0.0)) * 1e3 / (last[0] - first[0])
                   for name in last[1]}
     return learning_rate_of(run_dir, learning_starts), cpu_ms
@@ -179,6 +181,17 @@ IN_PROCESS = {'process': ('no ROS, learner process', 'process'),
               'serial': ('one process, serial (no ROS)', 'sync')}
 
 
+def in_process_overrides(overrides: dict) -> dict:
+    """
+    Return the hyperparameters among ``overrides``, the learner left out.
+
+    The in-process trainers choose their own learner; the train node's settings (such as
+    ``batch_wait``) go to the graph only.
+    """
+    hyperparameters = set(parameter_names(DqnConfig)) - {'learner'}
+    return {key: value for key, value in overrides.items() if key in hyperparameters}
+
+
 def run_round(work: Path, trainers: list, overrides: dict, learning_starts: int,
               numerics: Numerics, robot_counts: list) -> list:
     """
@@ -186,7 +199,7 @@ def run_round(work: Path, trainers: list, overrides: dict, learning_starts: int,
 
     Return ``[(name, label, rate tuple, CPU ms by process, (probe ms, steal %), updates/s)]``.
     """
-    one_process = {key: value for key, value in overrides.items() if key != 'learner'}
+    one_process = in_process_overrides(overrides)
     runs = [(name, robots) for name in trainers
             for robots in (robot_counts if name in GRAPHS else [1])]
     results = []
@@ -236,7 +249,8 @@ def main(argv=None) -> int:
     parser.add_argument('--trainers', default='serial,graph-bare,graph,process,serial',
                         help='comma-separated, in order: ' + ', '.join([*GRAPHS, *IN_PROCESS]))
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        help='override a DQN hyperparameter in every run')
+                        help='override a DQN hyperparameter (or a train node setting: the graph '
+                             'runs only) in every run')
     parser.add_argument('--robots', default='1', metavar='N,N,...',
                         help='robot counts each graph trainer runs with (robots sweep)')
     args = parser.parse_args(argv)
@@ -245,7 +259,8 @@ def main(argv=None) -> int:
     unknown = sorted(set(trainers) - set(GRAPHS) - set(IN_PROCESS))
     if unknown:
         parser.error(f'unknown trainer(s): {", ".join(unknown)}')
-    overrides = dict(parse_assignment(text) for text in args.set)
+    overrides = dict(parse_assignment(text, (DqnConfig, TrainNodeSettings))
+                     for text in args.set)
     overrides.update(total_steps=args.steps, learning_starts=args.warmup,
                      checkpoint_interval=10**9)
     work = Path(tempfile.mkdtemp(prefix='throughput_'))
@@ -256,8 +271,7 @@ def main(argv=None) -> int:
     print(f'settings: {", ".join(f"{key}={value}" for key, value in sorted(overrides.items()))}')
     print(f'cpu: {describe_cpu()}')
     # The choice every run makes (cached by the first): the probe computes the same way.
-    config = preset('default', **{key: value for key, value in overrides.items()
-                                  if key != 'learner'})
+    config = preset('default', **in_process_overrides(overrides))
     torch.set_num_threads(config.torch_threads)
     numerics = choose_update_numerics(config.numerics, config, 3, torch.device('cpu'))
     print(f'numerics of the {numerics.summary()}')

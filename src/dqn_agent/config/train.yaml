@@ -1,6 +1,7 @@
-# Defaults of `ros2 run dqn_agent train` (the 'default' preset of dqn_agent.config.DqnConfig;
-# each parameter's description: dqn_agent/config.py). A test keeps this file equal to the
-# dataclass defaults. The paper's setup is the preset dqn_agent.config.PRESETS['paper'].
+# Defaults of `ros2 run dqn_agent train`: the 'default' preset of dqn_agent.config.DqnConfig
+# (descriptions: dqn_agent/config.py), then the node's own settings, from stall_timeout on
+# (dqn_agent/train_node.py, TrainNodeSettings). A test keeps this file equal to the declared
+# defaults. The paper's setup is the preset dqn_agent.config.PRESETS['paper'].
 dqn_agent:
   ros__parameters:
     seed: 0
@@ -68,3 +69,9 @@ dqn_agent:
     cpu_affinity: auto
     numerics: auto
     device: auto
+    stall_timeout: 5.0
+    reset_service: fwmr_sim/reset
+    simulator_node: fwmr_sim
+    progress_period: 0.5
+    min_robots: 1
+    batch_wait: 0.0

@@ -4,8 +4,10 @@ The robots one ``train`` steps, one learner for all: batched acting and leaving 
 Each robot's end of the lockstep loop (``dqn_agent.train_node.DqnTrainNode``, one per
 namespace) pairs its frames and hands each to :meth:`Fleet.offer`. The fleet decides for every
 robot whose frame is waiting with one ``TrainingSession.on_frames`` call (one Q-network
-forward pass) as soon as no robot it commanded is still on its way, or ``batch_wait_s`` after
-the first waiting frame (a robot that stopped answering holds the others up no longer). A
+forward pass). With ``batch_wait_s`` 0 (the default) that is each frame as it comes: no robot
+waits for another (on 2 vCPUs the faster). Above 0 it waits until no robot it commanded is
+still on its way, or ``batch_wait_s`` after the first waiting frame (a robot that stopped
+answering holds the others up no longer), so that one pass decides for them all. A
 robot whose simulator or camera died or that stopped answering leaves with one line naming
 it; its unfinished episode is cut off, not stored as terminal. The run stops when fewer than
 ``min_robots`` (at least one) are left. A robot that left and sends a frame again (its graph
@@ -18,8 +20,10 @@ from typing import Any, Callable, Optional
 
 from .training import RobotFrame, TrainingSession
 
-# How long frames wait for the rest of the batch (s): a lockstep step takes about 10 ms.
-BATCH_WAIT_S = 0.02
+# How long frames wait for the rest of the batch (s) by default. Not at all: two robots on 2
+# vCPUs trained 5-27% faster deciding each frame at once than waiting up to 20 ms for the
+# other (five pairs of runs, docs/benchmarks.md, 2026-12-24 (sixth)).
+BATCH_WAIT_S = 0.0
 
 
 class Fleet:
@@ -62,7 +66,7 @@ class Fleet:
         if self._first_wait is None:
             self._first_wait = self._clock()
         self._waiting[member.robot] = RobotFrame(member.robot, state, measurement, ground_truth)
-        if not any(other.in_flight for other in self.active):
+        if not self._batch_wait_s or not any(other.in_flight for other in self.active):
             self.decide()
 
     def wait_timeout(self, longest: float) -> float:

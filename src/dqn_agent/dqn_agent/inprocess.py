@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from fwmr_sim.simulation import domain_randomization, SimConfig
 from fwmr_sim.track import TrackError
@@ -121,12 +121,13 @@ def train_in_process(config: DqnConfig, run_dir: str | Path, resume: bool = Fals
     return summary
 
 
-def parse_assignment(text: str) -> tuple[str, Any]:
-    """Parse ``NAME=VALUE`` (VALUE in YAML, as ``-p`` reads it) for a DQN parameter."""
+def parse_assignment(text: str, settings: Sequence[type] = (DqnConfig,)) -> tuple[str, Any]:
+    """Parse ``NAME=VALUE`` (VALUE in YAML, as ``-p`` reads it) for a parameter of ``settings``."""
+    names = [name for settings_class in settings for name in parameter_names(settings_class)]
     name, separator, value = text.partition('=')
-    if not separator or name not in parameter_names(DqnConfig):
+    if not separator or name not in names:
         raise ConfigError(f'--set {text!r}: expected NAME=VALUE with NAME one of '
-                          f'{", ".join(parameter_names(DqnConfig))}')
+                          f'{", ".join(names)}')
     return name, yaml.safe_load(value)
 
 

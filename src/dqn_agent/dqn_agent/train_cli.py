@@ -138,7 +138,7 @@ def _child_failure(child, code: int) -> str:
 def _fleet(node: DqnTrainNode, session: TrainingSession, namespaces: list,
            preset_name: str) -> Fleet:
     """Return the fleet of robots: ``node`` itself for the root graph, else one node each."""
-    fleet = Fleet(session, node.settings.min_robots)
+    fleet = Fleet(session, node.settings.min_robots, node.settings.batch_wait)
     if namespaces == ['']:
         fleet.join(node)
     for robot, namespace in enumerate(namespaces if namespaces != [''] else []):

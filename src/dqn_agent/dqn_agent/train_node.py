@@ -34,6 +34,7 @@ from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
 from .config import DqnConfig, preset
+from .fleet import BATCH_WAIT_S
 from .train_graph import SIM_NODE
 
 NODE_NAME = 'dqn_agent'
@@ -49,6 +50,11 @@ class TrainNodeSettings(LockstepSettings):
     min_robots: int = setting(1, 'With robots > 1: end the run (saving) when fewer robots are '
                                  'left in the fleet (a robot leaves when its simulator or '
                                  'camera dies or stops answering)', 1, 64)
+    batch_wait: float = setting(BATCH_WAIT_S, 'With robots > 1: seconds a waiting frame waits '
+                                              'for the robots still on their way, so that one '
+                                              'forward pass decides for them all (0 = decide '
+                                              'for each frame as it comes: on 2 vCPUs the '
+                                              'faster)', 0.0, 1.0)
 
 
 def train_parameter_table(preset_name: str) -> dict:

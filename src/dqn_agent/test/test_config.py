@@ -1,24 +1,9 @@
-"""DqnConfig: YAML file equals the defaults, ROS parameter mapping, presets, validation."""
-
-from pathlib import Path
+"""DqnConfig: ROS parameter mapping, presets, validation (train.yaml: test_train_node)."""
 
 from dqn_agent.config import ConfigError, DqnConfig, preset, PRESETS, saved_config
 from fwmr_sim.track_specs import resolve_track
-from line_follow_contract.settings import (parameter_file_text, parameter_names, parameter_table,
-                                           Settings)
+from line_follow_contract.settings import parameter_names, parameter_table, Settings
 import pytest
-import yaml
-
-CONFIG_DIR = Path(__file__).resolve().parent.parent / 'config'
-
-
-def test_train_yaml_equals_the_dataclass_defaults():
-    document = yaml.safe_load((CONFIG_DIR / 'train.yaml').read_text())
-    assert list(document) == ['dqn_agent']
-    defaults = DqnConfig().values()
-    # On a failure the message is the file's contents as they should be.
-    assert document['dqn_agent']['ros__parameters'] == defaults, parameter_file_text(
-        'dqn_agent', defaults)
 
 
 def test_ros_parameters_round_trip_with_the_same_names():

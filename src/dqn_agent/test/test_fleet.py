@@ -46,13 +46,19 @@ def state(value: int) -> np.ndarray:
     return np.full((84, 84), value, dtype=np.uint8)
 
 
-def test_robots_in_flight_are_waited_for_then_decided_together(session):
-    fleet = Fleet(session, batch_wait_s=60.0)
+def fleet_of_three(session, **options) -> tuple:
+    """Return a fleet of three robots and the robots, each having sent its first frame."""
+    fleet = Fleet(session, **options)
     robots = [Robot(index) for index in range(3)]
     for robot in robots:
         fleet.join(robot)
     for robot in robots:
         fleet.offer(robot, state(robot.robot), SEEN, None)
+    return fleet, robots
+
+
+def test_robots_in_flight_are_waited_for_then_decided_together(session):
+    fleet, robots = fleet_of_three(session, batch_wait_s=60.0)
     # Nobody was in flight for robot 0's first frame: decided at once; the others wait for it.
     assert [robot.commands for robot in robots] == [1, 0, 0]
     assert 0.0 < fleet.wait_timeout(0.1) <= 0.1
@@ -65,13 +71,19 @@ def test_robots_in_flight_are_waited_for_then_decided_together(session):
     assert [robot.commands for robot in robots] == [3, 2, 2] and session.steps == 4
 
 
+def test_with_no_batch_wait_each_frame_is_decided_as_it_comes(session):
+    fleet, robots = fleet_of_three(session, batch_wait_s=0.0)
+    # Each robot was commanded at once, though the ones before it were still on their way.
+    assert [robot.commands for robot in robots] == [1, 1, 1]
+    assert fleet.wait_timeout(0.1) == 0.1
+    fleet.offer(robots[1], state(11), SEEN, None)
+    assert [robot.commands for robot in robots] == [1, 2, 1] and session.steps == 1
+    fleet.offer(robots[0], state(10), SEEN, None)
+    assert [robot.commands for robot in robots] == [2, 2, 1] and session.steps == 2
+
+
 def test_a_robot_that_leaves_is_not_waited_for_and_too_few_stop_the_run(session):
-    fleet = Fleet(session, min_robots=2, batch_wait_s=60.0)
-    robots = [Robot(index) for index in range(3)]
-    for robot in robots:
-        fleet.join(robot)
-    for robot in robots:
-        fleet.offer(robot, state(robot.robot), SEEN, None)
+    fleet, robots = fleet_of_three(session, min_robots=2, batch_wait_s=60.0)
     fleet.decide()
     assert [robot.commands for robot in robots] == [1, 1, 1]
     fleet.offer(robots[0], state(10), SEEN, None)

@@ -1,4 +1,4 @@
-"""train's command line, the children it starts, and how it words the way a run ends."""
+"""train's command line and parameter file, the children it starts, how it words a run's end."""
 
 import io
 from pathlib import Path
@@ -11,7 +11,11 @@ from dqn_agent.train_cli import _failure, _parse_arguments, _signal_stop, ERROR_
 from dqn_agent.train_graph import graph_children
 from dqn_agent.train_node import PARAMETERS
 from fwmr_sim.simulation import domain_randomization, SimConfig
+from line_follow_contract.settings import (load_parameter_file, parameter_defaults,
+                                           parameter_file_text)
 import pytest
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / 'config'
 
 
 def test_the_graph_has_the_monitor_unless_told_not_to(tmp_path: Path):
@@ -67,6 +71,14 @@ def test_sighup_ends_with_exit_code_129_the_other_signals_with_0():
     assert _signal_stop(signal.SIGHUP) == ('stopped by SIGHUP (the terminal or session '
                                            'closed)', 129)
     assert _signal_stop(signal.SIGTERM) == ('stopped by SIGTERM', 0)
+
+
+def test_train_yaml_equals_the_declared_defaults_hyperparameters_and_node_settings():
+    defaults = parameter_defaults(PARAMETERS)
+    loaded = load_parameter_file(CONFIG_DIR / 'train.yaml', 'dqn_agent')
+    # On a failure the message is the file's contents as they should be.
+    assert loaded == defaults, parameter_file_text('dqn_agent', defaults)
+    assert {'robots', 'batch_wait', 'stall_timeout', 'min_robots'} <= set(loaded)
 
 
 def test_help_lists_every_hyperparameter_and_node_parameter(capsys):

@@ -189,9 +189,9 @@ def context():
     rclpy.try_shutdown(context=ros_context)
 
 
-def child_processes(pid: int) -> dict:
-    """Return ``{executable name: pid}`` of the direct children of process ``pid``."""
-    children = {}
+def child_process_list(pid: int) -> list:
+    """Return ``[(executable name, pid)]`` of the direct children of process ``pid``."""
+    children = []
     for task in Path(f'/proc/{pid}/task').iterdir():
         for child in (task / 'children').read_text().split():
             try:
@@ -199,8 +199,13 @@ def child_processes(pid: int) -> dict:
             except OSError:
                 continue  # it ended meanwhile
             if len(cmdline) > 1:
-                children[Path(cmdline[1].decode()).name] = int(child)
+                children.append((Path(cmdline[1].decode()).name, int(child)))
     return children
+
+
+def child_processes(pid: int) -> dict:
+    """Return ``{executable name: pid}`` of the direct children of process ``pid``."""
+    return dict(child_process_list(pid))
 
 
 def _shm_group(name: str) -> Optional[str]:
