@@ -145,8 +145,13 @@ def describe_cpu() -> str:
     flags = set(cpuinfo.get('flags', '').split())
     vector = [flag for flag in ('avx2', 'avx512f', 'avx512_vnni', 'avx512_bf16', 'amx_bf16',
                                 'amx_tile') if flag in flags]
-    return (f'{cpuinfo.get("model name", platform.machine())}, {os.cpu_count()} CPUs, '
-            f'flags: {" ".join(vector) or "none of avx2/avx512/amx"}; torch {torch.__version__}')
+    # A virtual machine often names only the brand ("AMD EPYC"): family and model tell
+    # its generations apart.
+    generation = (f' (family {cpuinfo["cpu family"]} model {cpuinfo["model"]})'
+                  if 'cpu family' in cpuinfo and 'model' in cpuinfo else '')
+    return (f'{cpuinfo.get("model name", platform.machine())}{generation}, {os.cpu_count()} '
+            f'CPUs, flags: {" ".join(vector) or "none of avx2/avx512/amx"}; '
+            f'torch {torch.__version__}')
 
 
 def cache_path() -> Path:

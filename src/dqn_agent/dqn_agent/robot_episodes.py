@@ -2,8 +2,9 @@
 Per-robot episode state of a ``TrainingSession``: frames in, running totals, reset seeds.
 
 Each robot of a run has its own ``EpisodeRules``, state marks, running ``Episode``, last
-action, demonstrator and episode count; ``episode_seed`` gives robot r's k-th reset seed and
-``episode_draws`` the generator of its plan (robot 0's are those of a one-robot run).
+action, demonstrator, ``EpisodePlan`` and episode count; ``episode_seed`` gives robot r's k-th
+reset seed and ``episode_draws`` the generator of its plan (robot 0's are those of a one-robot
+run).
 """
 
 from dataclasses import dataclass
@@ -18,6 +19,31 @@ from .reward import EpisodeRules
 from .state_marks import StateMarks
 
 
+@dataclass(frozen=True)
+class EpisodePlan:
+    """
+    How to reset for the next episode: which track spec, seed and start pose, and who drives.
+
+    ``join_start``: start before the track's join (``FwmrSimulation.reset(before_join=...)``;
+    a random start on a track without one);
+    ``demonstrated``: the VNS baseline drives the episode (``demonstration_share``).
+    """
+
+    episode: int
+    track: str
+    seed: int
+    random_start: bool
+    join_start: bool = False
+    demonstrated: bool = False
+
+    @property
+    def reset_pose(self) -> str:
+        """Return the simulator node's ``reset_pose`` for this plan."""
+        if self.join_start:
+            return 'join'
+        return 'random' if self.random_start else 'start'
+
+
 @dataclass
 class Episode:
     """Running totals of the episode in progress."""
@@ -28,6 +54,7 @@ class Episode:
     progress_m: float = math.nan
     laps: float = math.nan
     demonstrated: bool = False
+    plan: EpisodePlan | None = None  # how it was reset (None: not through next_episode)
 
 
 @dataclass(frozen=True)
@@ -47,7 +74,8 @@ class RobotState:
 
     ``marks`` draws the state marks (None: ``state_marks`` off); ``demonstrator`` is the VNS
     controller driving the running episode and ``demonstration_draws`` its exploration
-    generator, both None in an episode the network drives.
+    generator, both None in an episode the network drives; ``plan`` is the last
+    ``next_episode`` plan, until the episode it planned ends.
     """
 
     rules: EpisodeRules
@@ -57,6 +85,7 @@ class RobotState:
     episodes: int = 0
     demonstrator: VnsController | None = None
     demonstration_draws: np.random.Generator | None = None
+    plan: EpisodePlan | None = None
 
 
 def episode_seed(config: DqnConfig, episode: int, robot: int = 0) -> int:

@@ -2,18 +2,18 @@
 The logs of a training run: ``episodes.csv``, ``eval.csv`` and TensorBoard scalars.
 
 ``episodes.csv`` columns: ``episode`` (0-based), ``robot`` (which robot drove it, 0 with
-one), ``demonstrated`` (1: the VNS demonstrator drove it, ``demonstration_share``; such
-episodes stay out of the policy's health), ``total_steps`` (after the episode), ``n_step``
-(the episode's length in steps: the paper's "n_step", not the n of n-step returns),
-``reward`` (sum), ``average_reward`` (mean of the last 100 episodes' reward, the paper's
-Figure 9), ``forward_share`` (share of actions that drive forward), ``progress_m`` and
-``laps`` (ground truth at the episode's end, nan without ground truth), ``terminated``,
-``truncated`` (both 0 for an episode cut off by the caller), ``end`` (why it ended: the
-episode rules' reason, such as ``line lost`` or ``wrong way: ...``, or the caller's for a cut
-off one), ``epsilon``, ``loss`` (last update) and ``wall_time_s`` (training time so far,
-carried over on resume). Values are
-written as every CSV of the workspace writes them
-(``line_follow_contract.csv_cells``).
+one), ``track`` and ``seed`` (the track spec and the simulator's reset seed of the episode's
+plan, empty where the caller reset without one), ``demonstrated`` (1: the VNS demonstrator
+drove it, ``demonstration_share``; such episodes stay out of the policy's health),
+``total_steps`` (after the episode), ``n_step`` (the episode's length in steps: the paper's
+"n_step", not the n of n-step returns), ``reward`` (sum), ``average_reward`` (mean of the
+last 100 episodes' reward, the paper's Figure 9), ``forward_share`` (share of actions that
+drive forward), ``progress_m`` and ``laps`` (ground truth at the episode's end, nan without
+ground truth), ``terminated``, ``truncated`` (both 0 for an episode cut off by the caller),
+``end`` (why it ended: the episode rules' reason, such as ``line lost`` or ``wrong way:
+...``, or the caller's for a cut off one), ``epsilon``, ``loss`` (last update) and
+``wall_time_s`` (training time so far, carried over on resume). Values are written as every
+CSV of the workspace writes them (``line_follow_contract.csv_cells``).
 
 A resumed run keeps the rows of the episodes and evaluations its checkpoint counts and drops
 the later ones (written after that checkpoint, or cut off by a crash), so each row is logged
@@ -29,10 +29,9 @@ from line_follow_contract.csv_cells import csv_cell
 
 from .held_out import EVAL_CSV_COLUMNS, EvaluationRound
 
-CSV_COLUMNS = ('episode', 'robot', 'demonstrated', 'total_steps', 'n_step', 'reward',
-               'average_reward',
-               'forward_share', 'progress_m', 'laps', 'terminated', 'truncated', 'end',
-               'epsilon', 'loss', 'wall_time_s')
+CSV_COLUMNS = ('episode', 'robot', 'track', 'seed', 'demonstrated', 'total_steps', 'n_step',
+               'reward', 'average_reward', 'forward_share', 'progress_m', 'laps', 'terminated',
+               'truncated', 'end', 'epsilon', 'loss', 'wall_time_s')
 EPISODES_CSV = 'episodes.csv'
 EVAL_CSV = 'eval.csv'
 # Columns of an episode row that also go to TensorBoard (as episode/<name>).

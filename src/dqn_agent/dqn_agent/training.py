@@ -46,8 +46,8 @@ from .held_out import EvaluationRound
 from .held_out_rounds import HeldOutRounds
 from .policy_health import Health, HEALTH_WINDOW, judge_health
 from .reward import EpisodeRules
-from .robot_episodes import (Episode, episode_draws, episode_seed, note_ground_truth,
-                             RobotFrame, RobotState)
+from .robot_episodes import (Episode, episode_draws, episode_seed, EpisodePlan,
+                             note_ground_truth, RobotFrame, RobotState)
 from .run_dir import BEST_CHECKPOINT, LAST_CHECKPOINT, open_run_dir
 from .run_log import RunLog
 from .state_marks import StateMarks
@@ -75,31 +75,6 @@ class Decision:
     angular_z: float
     episode_over: bool
     reason: str = ''
-
-
-@dataclass(frozen=True)
-class EpisodePlan:
-    """
-    How to reset for the next episode: which track spec, seed and start pose, and who drives.
-
-    ``join_start``: start before the track's join (``FwmrSimulation.reset(before_join=...)``;
-    a random start on a track without one);
-    ``demonstrated``: the VNS baseline drives the episode (``demonstration_share``).
-    """
-
-    episode: int
-    track: str
-    seed: int
-    random_start: bool
-    join_start: bool = False
-    demonstrated: bool = False
-
-    @property
-    def reset_pose(self) -> str:
-        """Return the simulator node's ``reset_pose`` for this plan."""
-        if self.join_start:
-            return 'join'
-        return 'random' if self.random_start else 'start'
 
 
 @dataclass(frozen=True)
@@ -198,10 +173,12 @@ class TrainingSession:
         # The plan of the episode about to start: its frames are judged by it.
         state.demonstrator = VnsController(DEMONSTRATION_DEAD_BAND_PX) if demonstrated else None
         state.demonstration_draws = draws if demonstrated else None
-        return EpisodePlan(episode=self.episodes, track=tracks[(robot + own) % len(tracks)],
-                           seed=episode_seed(config, own, robot),
-                           random_start=config.random_start, join_start=join_start,
-                           demonstrated=demonstrated)
+        state.plan = EpisodePlan(episode=self.episodes,
+                                 track=tracks[(robot + own) % len(tracks)],
+                                 seed=episode_seed(config, own, robot),
+                                 random_start=config.random_start, join_start=join_start,
+                                 demonstrated=demonstrated)
+        return state.plan
 
     def on_frame(self, state: np.ndarray, measurement: Any,
                  ground_truth: Any | None = None, robot: int = 0) -> Decision:
@@ -265,7 +242,8 @@ class TrainingSession:
                 robot.marks.reset()
             state = robot.marks.mark(state, measurement, None if starting else robot.last_action)
         if starting:
-            robot.episode = Episode(demonstrated=robot.demonstrator is not None)
+            robot.episode = Episode(demonstrated=robot.demonstrator is not None,
+                                    plan=robot.plan)
             note_ground_truth(robot.episode, ground_truth)
             robot.rules.start_episode(progress_m, cross_track_m)
             return None, self.agent.observe(state, stream=stream)
@@ -316,7 +294,7 @@ class TrainingSession:
                         end: str) -> None:
         robot = self._robots[index]
         episode, robot.episode = robot.episode, None
-        robot.demonstrator = robot.demonstration_draws = None  # next_episode plans anew
+        robot.demonstrator = robot.demonstration_draws = robot.plan = None  # planned anew
         robot.episodes += 1
         self._rewards.append(episode.reward)
         forward_share = episode.forward_actions / max(episode.steps, 1)
@@ -325,6 +303,9 @@ class TrainingSession:
         stats = self.agent.stats
         row = {
             'episode': self.episodes, 'robot': index,
+            # Empty where the caller reset without asking next_episode.
+            'track': episode.plan.track if episode.plan else '',
+            'seed': episode.plan.seed if episode.plan else '',
             'demonstrated': int(episode.demonstrated), 'total_steps': self.steps,
             'n_step': episode.steps,
             'reward': episode.reward, 'average_reward': self.average_reward,

@@ -2,12 +2,13 @@
 
 import json
 
+from dqn_agent import numerics as numerics_module
 from dqn_agent.agent import DqnAgent
 from dqn_agent.calibration import choose_acting_numerics, choose_update_numerics
 from dqn_agent.config import ConfigError, DqnConfig
 from dqn_agent.network import QNetwork, space_to_depth
-from dqn_agent.numerics import (ALL_NAMES, BASELINE, cache_path, candidates, choose, Numerics,
-                                SWITCH_MARGIN)
+from dqn_agent.numerics import (ALL_NAMES, BASELINE, cache_path, candidates, choose,
+                                describe_cpu, Numerics, SWITCH_MARGIN)
 from dqn_agent.training import NUMERICS_FILE, TrainingSession
 import numpy as np
 import pytest
@@ -178,3 +179,14 @@ def test_the_same_seed_learns_the_same_q_values_in_every_fp32_numerics():
     reference = q_values[BASELINE]
     for option, values in q_values.items():
         assert torch.allclose(values, reference, rtol=1e-3, atol=1e-4), option
+
+
+def test_the_cpu_description_names_family_and_model_where_the_brand_is_all_the_name_says(
+        monkeypatch):
+    # Zen 1, 3 and 5 virtual machines all call themselves "AMD EPYC".
+    monkeypatch.setattr(numerics_module, '_cpuinfo', lambda: {
+        'model name': 'AMD EPYC', 'cpu family': '23', 'model': '1', 'flags': 'fpu fma avx2'})
+    assert describe_cpu().startswith('AMD EPYC (family 23 model 1), ')
+    assert 'flags: avx2;' in describe_cpu()
+    monkeypatch.setattr(numerics_module, '_cpuinfo', lambda: {'model name': 'Neoverse'})
+    assert describe_cpu().startswith('Neoverse, ')

@@ -161,6 +161,10 @@ def test_episode_plans_take_tracks_in_turn_with_seeded_starts(tmp_path):
     assert [plan.seed for plan in plans] == [episode_seed(config, n) for n in range(5)]
     assert len({plan.seed for plan in plans}) == 5
     assert all(plan.random_start for plan in plans)
+    # episodes.csv names each episode's track and reset seed, so it can be driven again.
+    rows = read_csv(tmp_path / 'run' / 'episodes.csv')
+    assert [(row['track'], int(row['seed'])) for row in rows] == [
+        (plan.track, plan.seed) for plan in plans]
 
 
 def test_resume_continues_with_the_same_decisions(tmp_path):
