@@ -12,10 +12,12 @@ import csv
 import math
 import os
 from pathlib import Path
+import re
 import signal
 import time
 
 from dqn_agent.checkpoint import load_checkpoint
+from dqn_agent.config import DqnConfig
 from dqn_agent.policy import GreedyPolicy
 from line_follow_contract.testing import (child_processes, NodeProcess, run_beside_a_simulator,
                                           wait_for)
@@ -75,6 +77,12 @@ def test_trains_a_few_hundred_steps_through_dds(tmp_path):
     assert (run_dir / 'monitor.csv').stat().st_size > 0
     assert any((run_dir / 'tensorboard').iterdir())
     assert 'checkpoint saved' in output
+    # The run log names the machine and the numerics timed on it, for figures users quote.
+    assert re.search(r'device: cpu \(device: auto\); cpu: .+, \d+ CPUs, flags: ', output), output
+    assert 'numerics of the update: ' in output
+    tracks = DqnConfig().train_tracks  # taken in turn, one robot
+    assert [row['track'] for row in rows] == [tracks[index % len(tracks)]
+                                              for index in range(len(rows))]
 
 
 def test_the_joins_preset_trains_through_dds_on_moments_with_marks_and_join_starts(tmp_path):

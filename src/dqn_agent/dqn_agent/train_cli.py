@@ -195,6 +195,8 @@ def main(args=None) -> int:
         namespaces = options.attach or robot_namespaces(config.robots)
         import torch
 
+        from .numerics import describe_cpu
+
         torch.set_num_threads(config.torch_threads)
         session = TrainingSession(config, run_dir, resume=resume)
         if options.attach is None:
@@ -202,7 +204,8 @@ def main(args=None) -> int:
         state = f'resumed at step {session.steps}' if resume else 'new run'
         bar.message(f'run directory: {run_dir} ({state}); '
                     f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
-        bar.message(f'device: {session.agent.device} (device: {config.device})')
+        bar.message(f'device: {session.agent.device} (device: {config.device}); '
+                    f'cpu: {describe_cpu()}')
         for choice in session.agent.numerics.values():
             bar.message(f'numerics of the {choice.summary()}')
         fleet = _fleet(node, session, namespaces, options.preset)
