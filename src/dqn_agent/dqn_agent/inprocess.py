@@ -7,12 +7,16 @@ plans), used by the learning benchmark and for throughput comparisons::
     python -m dqn_agent.inprocess --run-dir runs/quick --steps 20000
     python -m dqn_agent.inprocess --preset paper --time-limit 600 --set seed=3
     python -m dqn_agent.inprocess --run-dir runs/quick --resume --set total_steps=40000
+
+SIGINT, SIGTERM and SIGHUP stop a run as Ctrl-C does (the episode in progress is cut off and
+``last.pt`` saved), also where a shell started it in the background with SIGINT ignored.
 """
 
 import argparse
 from dataclasses import dataclass, replace
 import math
 from pathlib import Path
+import signal
 import sys
 import time
 from typing import Any, Callable, Sequence
@@ -26,6 +30,7 @@ import yaml
 
 from .checkpoint import CheckpointError
 from .config import ConfigError, DqnConfig, preset, PRESETS
+from .learner_process import SUPERVISED_SIGNALS
 from .run_dir import choose_run_dir, load_run_config, TrainingError
 from .schedules import LearnerError
 from .training import RESUME_OVERRIDABLE, TrainingSession
@@ -157,9 +162,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def stop_on_signals() -> None:
+    """
+    Make the stop signals interrupt the run as Ctrl-C does, once; later ones wait for the save.
+
+    A job that a non-interactive shell starts with ``&`` inherits SIGINT ignored, and Python's
+    default leaves SIGTERM and SIGHUP fatal: either way a stopped run lost its steps since the
+    last checkpoint.
+    """
+    def interrupt(signum: int, frame: Any) -> None:
+        for stop in SUPERVISED_SIGNALS:
+            signal.signal(stop, saving)
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    def saving(signum: int, frame: Any) -> None:
+        print(f'dqn_agent.inprocess: {signal.Signals(signum).name} while saving: the '
+              'checkpoint is written first', file=sys.stderr)
+
+    for signum in SUPERVISED_SIGNALS:
+        signal.signal(signum, interrupt)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, train, print a summary; return the exit code."""
     args = build_parser().parse_args(argv)
+    stop_on_signals()
     try:
         overrides = dict(parse_assignment(text) for text in args.set)
         if args.steps is not None:
@@ -184,6 +211,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, CheckpointError, TrainingError, TrackError) as error:
         print(f'dqn_agent.inprocess: {error}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt as stop:
+        print(f'dqn_agent.inprocess: stopped by {stop} before training began', file=sys.stderr)
+        return 130
     except LearnerError as error:
         # train_in_process saved last.pt on the way out, from what the acting side holds.
         print(f'dqn_agent.inprocess: {error}; checkpoint saved: {run_dir / "last.pt"}',

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 from dqn_agent import inprocess
 from dqn_agent.checkpoint import load_checkpoint
@@ -15,6 +16,7 @@ from dqn_agent.policy import make_controller
 from fwmr_sim.track_specs import resolve_track
 from line_error_monitor.evaluation import evaluate
 from line_error_monitor.task import LineFollowingTask
+import pytest
 
 
 def quick_config(**overrides) -> DqnConfig:
@@ -100,3 +102,29 @@ def test_a_killed_learner_process_ends_the_run_with_one_line_and_a_saved_checkpo
     saved = load_checkpoint(tmp_path / 'run' / 'last.pt')
     assert 0 < saved['agent']['steps'] < 3000
     assert 'learner_lost' in saved['agent']
+
+
+def ignore_sigint() -> None:
+    """Start as a non-interactive shell starts a job with ``&``: SIGINT ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_stop_signal_saves_the_run_even_where_sigint_was_ignored_at_start(tmp_path, stop):
+    run_dir = tmp_path / 'run'
+    command = [sys.executable, '-m', 'dqn_agent.inprocess', '--run-dir', str(run_dir),
+               '--steps', '100000', '--quiet', '--renderer', 'tiny',
+               '--set', 'learning_starts=100', '--set', 'replay_capacity=2000',
+               '--set', 'eval_interval=0']
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          preexec_fn=ignore_sigint) as child:
+        deadline = time.monotonic() + 180
+        while len(rows(run_dir) if (run_dir / 'episodes.csv').exists() else []) < 1:
+            assert child.poll() is None and time.monotonic() < deadline, child.stdout.read()
+            time.sleep(0.2)
+        child.send_signal(stop)
+        output, _ = child.communicate(timeout=120)
+    assert child.returncode == 0, output
+    assert output.startswith('interrupted: ') or '\ninterrupted: ' in output, output
+    saved = load_checkpoint(run_dir / 'last.pt')  # checkpoint_interval is 10,000 steps
+    assert int(rows(run_dir)[-1]['total_steps']) <= saved['agent']['steps'] < 10_000
